@@ -1,0 +1,199 @@
+"""The world the robot works in: obstacles, the floor region, and the mobile base footprint.
+
+These pydantic models are both the ``environment`` section of a scenario file and the data
+handed to ``CollisionBackend.prepare``. All coordinates are in the world frame, in metres;
+angles in radians. Relative file names are resolved against the scenario file's folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from baseloc_core.types import FloatArray, make_transform, rpy_matrix
+
+Vec2 = tuple[float, float]
+Vec3 = tuple[float, float, float]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class _Obstacle(_Model):
+    name: str | None = Field(None, description="Name shown in figures and messages.")
+
+    def transform(self) -> FloatArray:
+        """World <- obstacle transform (4, 4)."""
+        raise NotImplementedError
+
+
+class BoxObstacle(_Obstacle):
+    """An oriented box."""
+
+    kind: Literal["box"] = "box"
+    center: Vec3 = Field(description="Centre of the box in the world frame, metres.")
+    size: Vec3 = Field(description="Full edge lengths along the box's own x, y, z axes, metres.")
+    rpy: Vec3 = Field((0.0, 0.0, 0.0), description="Roll, pitch, yaw of the box, radians.")
+
+    @model_validator(mode="after")
+    def _positive(self) -> BoxObstacle:
+        if min(self.size) <= 0:
+            raise ValueError("every box edge length in 'size' must be greater than 0 m")
+        return self
+
+    def transform(self) -> FloatArray:
+        return make_transform(rpy_matrix(self.rpy), self.center)
+
+
+class CylinderObstacle(_Obstacle):
+    """A solid cylinder; vertical unless ``rpy`` tilts it."""
+
+    kind: Literal["cylinder"] = "cylinder"
+    center: Vec3 = Field(description="Centre of the cylinder (mid-height on its axis), metres.")
+    radius: float = Field(gt=0, description="Radius, metres.")
+    length: float = Field(gt=0, description="Length along its axis (height), metres.")
+    rpy: Vec3 = Field((0.0, 0.0, 0.0), description="Roll, pitch, yaw of the axis, radians.")
+
+    @property
+    def vertical(self) -> bool:
+        return abs(self.rpy[0]) < 1e-12 and abs(self.rpy[1]) < 1e-12
+
+    def transform(self) -> FloatArray:
+        return make_transform(rpy_matrix(self.rpy), self.center)
+
+
+class SphereObstacle(_Obstacle):
+    """A solid ball."""
+
+    kind: Literal["sphere"] = "sphere"
+    center: Vec3 = Field(description="Centre, metres.")
+    radius: float = Field(gt=0, description="Radius, metres.")
+
+    def transform(self) -> FloatArray:
+        return make_transform(np.eye(3), self.center)
+
+
+class CapsuleObstacle(_Obstacle):
+    """A segment swept by a ball (a pipe, a rail)."""
+
+    kind: Literal["capsule"] = "capsule"
+    a: Vec3 = Field(description="First end point of the axis segment, metres.")
+    b: Vec3 = Field(description="Second end point of the axis segment, metres.")
+    radius: float = Field(gt=0, description="Radius, metres.")
+
+    def transform(self) -> FloatArray:
+        a, b = np.asarray(self.a), np.asarray(self.b)
+        axis = b - a
+        n = float(np.linalg.norm(axis))
+        z = axis / n if n > 0 else np.array([0.0, 0.0, 1.0])
+        helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        x = np.cross(helper, z)
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        return make_transform(np.column_stack([x, y, z]), (a + b) / 2)
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(np.subtract(self.b, self.a)))
+
+
+class MeshObstacle(_Obstacle):
+    """A triangle mesh from a file (STL, OBJ, DAE, ... anything assimp reads)."""
+
+    kind: Literal["mesh"] = "mesh"
+    file: Path = Field(description="Mesh file; relative paths are taken from the scenario folder.")
+    scale: Vec3 = Field((1.0, 1.0, 1.0), description="Scale per axis (mesh units to metres).")
+    position: Vec3 = Field((0.0, 0.0, 0.0), description="Position of the mesh origin, metres.")
+    rpy: Vec3 = Field((0.0, 0.0, 0.0), description="Roll, pitch, yaw of the mesh, radians.")
+
+    def transform(self) -> FloatArray:
+        return make_transform(rpy_matrix(self.rpy), self.position)
+
+
+class PointCloudObstacle(_Obstacle):
+    """A point cloud (PLY, XYZ text, or NPY of shape (n, 3)), occupied at a resolution."""
+
+    kind: Literal["point_cloud"] = "point_cloud"
+    file: Path = Field(description="Point file; relative paths are taken from the scenario folder.")
+    resolution_m: float = Field(gt=0, description="Edge of an occupied octree leaf, metres.")
+    position: Vec3 = Field((0.0, 0.0, 0.0), description="Position of the cloud origin, metres.")
+    rpy: Vec3 = Field((0.0, 0.0, 0.0), description="Roll, pitch, yaw of the cloud, radians.")
+
+    def transform(self) -> FloatArray:
+        return make_transform(rpy_matrix(self.rpy), self.position)
+
+
+Obstacle = Annotated[
+    BoxObstacle
+    | CylinderObstacle
+    | SphereObstacle
+    | CapsuleObstacle
+    | MeshObstacle
+    | PointCloudObstacle,
+    Field(discriminator="kind"),
+]
+
+
+class FloorRegion(_Model):
+    """Where the mobile base may stand: a simple polygon on the floor."""
+
+    polygon: list[Vec2] = Field(
+        min_length=3, description="Vertices (x, y) of the polygon, metres, world frame."
+    )
+
+    def contains(self, x: float, y: float) -> bool:
+        """Whether the point (x, y), metres, lies inside the polygon (even-odd rule)."""
+        inside = False
+        pts = self.polygon
+        for (x0, y0), (x1, y1) in zip(pts, pts[1:] + pts[:1], strict=True):
+            if (y0 > y) != (y1 > y):
+                cross = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+                if x < cross:
+                    inside = not inside
+        return inside
+
+    def bounds(self) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)`` of the polygon, metres."""
+        xs = [p[0] for p in self.polygon]
+        ys = [p[1] for p in self.polygon]
+        return min(xs), max(xs), min(ys), max(ys)
+
+
+class Environment(_Model):
+    """Obstacles and floor of a scenario."""
+
+    obstacles: list[Obstacle] = Field(
+        default_factory=list, description="Obstacles, in the world frame."
+    )
+    floor_region: FloorRegion | None = Field(
+        None, description="Where the base may stand; anywhere on the floor when omitted."
+    )
+    floor_collision: bool = Field(
+        True, description="Treat the floor (z <= 0) as an obstacle for the arm's links."
+    )
+
+    def obstacle_label(self, index: int) -> str:
+        """A name for obstacle ``index`` in messages."""
+        ob = self.obstacles[index]
+        return ob.name or f"{ob.kind} #{index}"
+
+
+class Footprint(_Model):
+    """The mobile base body: a box standing on the floor, centred on the base pose."""
+
+    length_m: float = Field(0.8, gt=0, description="Extent along the base heading x, metres.")
+    width_m: float = Field(0.6, gt=0, description="Extent across the heading (y), metres.")
+    height_m: float = Field(0.5, gt=0, description="Height of the body above the floor, metres.")
+
+    def box_transform(self, world_T_base: FloatArray) -> FloatArray:
+        """World <- footprint-box-centre transform for a base at ``world_T_base``."""
+        local = make_transform(np.eye(3), [0.0, 0.0, self.height_m / 2])
+        return world_T_base @ local
+
+    @property
+    def size(self) -> Vec3:
+        return (self.length_m, self.width_m, self.height_m)

@@ -1,0 +1,1 @@
+"""Planners: multistage dynamic programming (the paper) and a greedy baseline."""

@@ -1,0 +1,222 @@
+"""Finding, validating and loading plugins through entry points.
+
+One wrapper around stevedore's ``DriverManager`` resolves a plugin by name, lazily: nothing
+is imported until a plugin is asked for. Every failure becomes one of three errors naming
+the group, the plugin and its ``module:attr`` target:
+
+* ``PluginNotFoundError`` -- no such name; lists the installed names and suggests the
+  closest one;
+* ``PluginLoadError`` -- importing the target, constructing or setting up the plugin
+  raised; chained to the cause;
+* ``PluginValidationError`` -- the class breaks its interface (not a subclass of it,
+  abstract methods left, no pydantic ``Params``, a ``name`` other than its entry point's,
+  wrong capability flags).
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib.metadata
+import inspect
+from dataclasses import dataclass
+from typing import Any
+
+import pydantic
+from stevedore import DriverManager
+
+from baseloc_core.errors import (
+    BaselocError,
+    ConfigError,
+    PluginError,
+    PluginLoadError,
+    PluginNotFoundError,
+    PluginValidationError,
+)
+from baseloc_core.interfaces import (
+    INTERFACES,
+    CollisionTags,
+    EncoderTags,
+    KinematicTags,
+    OptimizerTags,
+    Plugin,
+)
+
+GROUPS: tuple[str, ...] = tuple(INTERFACES)
+"""Every entry-point group baseloc owns."""
+
+_TAG_TYPES: dict[str, type | None] = {
+    "baseloc.kinematic_models": KinematicTags,
+    "baseloc.collision_backends": CollisionTags,
+    "baseloc.space_encoders": EncoderTags,
+    "baseloc.stage_optimizers": OptimizerTags,
+    "baseloc.executors": None,
+}
+
+
+@dataclass(frozen=True)
+class PluginInfo:
+    """One registered entry point and whether it loads.
+
+    Attributes
+    ----------
+    group, name, target:
+        Entry-point group, name and ``module:attr``.
+    distribution:
+        The installed distribution that registers it (``"?"`` if unknown).
+    error:
+        ``None`` when the class loads and validates, else the error message.
+    """
+
+    group: str
+    name: str
+    target: str
+    distribution: str
+    error: str | None
+
+
+def _check_group(group: str) -> None:
+    if group not in INTERFACES:
+        close = difflib.get_close_matches(group, GROUPS, n=1)
+        hint = f" Did you mean '{close[0]}'?" if close else ""
+        raise PluginError(
+            f"Unknown plugin group '{group}'.{hint} Groups: {', '.join(GROUPS)}."
+        )
+
+
+def entry_points(group: str) -> dict[str, importlib.metadata.EntryPoint]:
+    """Registered entry points of ``group`` by name (nothing is imported)."""
+    _check_group(group)
+    return {ep.name: ep for ep in importlib.metadata.entry_points(group=group)}
+
+
+def available(group: str) -> list[str]:
+    """Sorted names of the plugins registered in ``group``."""
+    return sorted(entry_points(group))
+
+
+def _raise_load_failure(manager: Any, ep: Any, err: BaseException) -> None:
+    raise err
+
+
+def plugin_class(group: str, name: str) -> type[Plugin]:
+    """Import and validate the class registered as ``name`` in ``group``."""
+    eps = entry_points(group)
+    if name not in eps:
+        close = difflib.get_close_matches(name, list(eps), n=1)
+        raise PluginNotFoundError(group, name, sorted(eps), close[0] if close else None)
+    target = eps[name].value
+    try:
+        manager = DriverManager(
+            namespace=group,
+            name=name,
+            invoke_on_load=False,
+            on_load_failure_callback=_raise_load_failure,
+            on_missing_entrypoints_callback=None,
+        )
+        cls = manager.driver
+    except Exception as err:
+        raise PluginLoadError(group, name, target, err) from err
+    validate_class(group, name, target, cls)
+    return cls  # type: ignore[no-any-return]
+
+
+def validate_class(group: str, name: str, target: str, cls: object) -> None:
+    """Raise ``PluginValidationError`` unless ``cls`` honours the interface of ``group``."""
+    interface = INTERFACES[group]
+
+    def fail(problem: str) -> None:
+        raise PluginValidationError(group, name, target, problem)
+
+    if not inspect.isclass(cls):
+        fail(f"the entry point gives {type(cls).__name__} {cls!r}, not a class")
+    assert inspect.isclass(cls)
+    if not issubclass(cls, interface):
+        fail(f"{cls.__name__} is not a subclass of baseloc_core.interfaces.{interface.__name__}")
+    abstract = sorted(getattr(cls, "__abstractmethods__", ()))
+    if abstract:
+        fail(f"{cls.__name__} leaves abstract methods unimplemented: {', '.join(abstract)}")
+    declared = getattr(cls, "name", None)
+    if declared != name:
+        fail(
+            f"{cls.__name__}.name is {declared!r} but it is registered as '{name}'; "
+            f"the two must be equal"
+        )
+    params = getattr(cls, "Params", None)
+    if not (inspect.isclass(params) and issubclass(params, pydantic.BaseModel)):
+        fail(f"{cls.__name__}.Params must be a pydantic model class")
+    assert inspect.isclass(params)
+    if params.model_config.get("extra") != "forbid":
+        fail(f"{cls.__name__}.Params must set model_config extra='forbid'")
+
+
+def validate_instance(group: str, name: str, target: str, obj: Plugin) -> None:
+    """Check the capability flags an instance declares."""
+    expected = _TAG_TYPES[group]
+    if expected is None:
+        return
+    tags = obj.tags()  # type: ignore[attr-defined]
+    if not isinstance(tags, expected):
+        raise PluginValidationError(
+            group, name, target, f"tags() returned {type(tags).__name__}, not {expected.__name__}"
+        )
+
+
+def load_plugin(
+    group: str, name: str, params: pydantic.BaseModel | dict[str, Any] | None = None
+) -> Any:
+    """A ready plugin instance: validated class, validated params, ``setup()`` done.
+
+    Parameters
+    ----------
+    group:
+        Entry-point group, e.g. ``"baseloc.stage_optimizers"``.
+    name:
+        Registered name, e.g. ``"nelder_mead"``.
+    params:
+        Parameters (a mapping or an instance of the plugin's ``Params``).
+
+    Raises
+    ------
+    PluginNotFoundError, PluginLoadError, PluginValidationError
+        As described in the module docstring.
+    ConfigError
+        When ``params`` do not validate against the plugin's ``Params``, or setup finds a
+        problem in them.
+    """
+    cls = plugin_class(group, name)
+    target = entry_points(group)[name].value
+    try:
+        obj = cls(params)
+    except pydantic.ValidationError as err:
+        raise ConfigError(
+            f"Invalid params for plugin '{name}' of group '{group}': {err}"
+        ) from err
+    except Exception as err:
+        raise PluginLoadError(group, name, target, err) from err
+    validate_instance(group, name, target, obj)
+    try:
+        obj.setup()
+    except BaselocError:
+        raise
+    except Exception as err:
+        raise PluginLoadError(group, name, target, err) from err
+    return obj
+
+
+def describe_all() -> list[PluginInfo]:
+    """Every registered plugin of every group with its load status (for ``baseloc plugins``).
+
+    Classes are imported and validated; nothing is constructed. A broken plugin is listed
+    with its error, never dropped.
+    """
+    out: list[PluginInfo] = []
+    for group in GROUPS:
+        for name, ep in sorted(entry_points(group).items()):
+            dist = ep.dist.name if ep.dist is not None else "?"
+            try:
+                plugin_class(group, name)
+                error = None
+            except PluginError as err:
+                error = str(err)
+            out.append(PluginInfo(group, name, ep.value, dist, error))
+    return out
