@@ -1,0 +1,77 @@
+"""A Dask cluster: an existing scheduler, or a LocalCluster started for the run."""
+
+from __future__ import annotations
+
+import concurrent.futures
+from collections.abc import Callable
+from typing import Any, ClassVar, ParamSpec, TypeVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from baseloc_core.errors import ConfigError
+from baseloc_core.interfaces import ExecutorFactory
+
+P = ParamSpec("P")
+T = TypeVar("T")
+
+
+class _ClusterExecutor(concurrent.futures.Executor):
+    """Delegates to a ``distributed.Client`` executor; shutting it down closes the client
+    (and the cluster when this executor started it)."""
+
+    def __init__(self, client: Any, cluster: Any | None) -> None:
+        self._client = client
+        self._cluster = cluster
+        self._inner = client.get_executor(pure=False)
+
+    def submit(
+        self, fn: Callable[P, T], /, *args: P.args, **kwargs: P.kwargs
+    ) -> concurrent.futures.Future[T]:
+        return self._inner.submit(fn, *args, **kwargs)  # type: ignore[no-any-return]
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        self._inner.shutdown(wait=wait)
+        self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+class DaskExecutorFactory(ExecutorFactory):
+    """Runs jobs on a Dask cluster (``pip install 'baseloc[dask]'``).
+
+    With ``address`` the jobs go to that scheduler (a cluster of many machines); without
+    it a ``distributed.LocalCluster`` of worker processes is started for the run and
+    closed afterwards.
+    """
+
+    name: ClassVar[str] = "dask"
+
+    class Params(BaseModel):
+        model_config = ConfigDict(extra="forbid", frozen=True)
+
+        address: str | None = Field(
+            None, description="Scheduler address, e.g. 'tcp://10.0.0.5:8786'; none: local."
+        )
+        n_workers: int = Field(2, ge=1, description="Local cluster: worker processes (count).")
+        threads_per_worker: int = Field(1, ge=1, description="Local cluster: threads each.")
+
+    params: Params
+
+    def create(self) -> concurrent.futures.Executor:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError as err:
+            raise ConfigError(
+                "The 'dask' executor needs dask.distributed: install it with "
+                "pip install 'baseloc[dask]', or choose executor 'serial' or 'process'."
+            ) from err
+        p = self.params
+        if p.address is not None:
+            return _ClusterExecutor(Client(p.address), None)  # type: ignore[no-untyped-call]
+        cluster = LocalCluster(  # type: ignore[no-untyped-call]
+            n_workers=p.n_workers,
+            threads_per_worker=p.threads_per_worker,
+            processes=True,
+            dashboard_address=None,
+        )
+        return _ClusterExecutor(Client(cluster), cluster)  # type: ignore[no-untyped-call]

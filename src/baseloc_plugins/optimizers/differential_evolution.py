@@ -1,0 +1,81 @@
+"""Differential evolution (Storn & Price 1997): a global, population-based alternative."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from scipy.optimize import differential_evolution
+
+from baseloc_core.interfaces import Objective, OptimizerTags, StageOptimizer
+from baseloc_core.types import FloatArray, OptimizationResult, OptimizationStatus
+from baseloc_plugins.optimizers._budget import BudgetedObjective, BudgetExhaustedError
+
+_INFEASIBLE = 1e30
+
+
+class DifferentialEvolution(StageOptimizer):
+    """scipy's differential evolution, seeded, without gradient polishing.
+
+    The population is initialised by Latin hypercube sampling and, when given, the start
+    points replace its first members. The budget caps evaluations exactly: the search
+    stops at the evaluation that would exceed it.
+    """
+
+    name: ClassVar[str] = "differential_evolution"
+
+    class Params(BaseModel):
+        model_config = ConfigDict(extra="forbid", frozen=True)
+
+        popsize: int = Field(8, ge=4, description="Population size multiplier (per dimension).")
+        mutation: float = Field(0.7, gt=0, lt=2, description="Differential weight F (unitless).")
+        recombination: float = Field(0.8, ge=0, le=1, description="Crossover probability.")
+        tol: float = Field(1e-3, ge=0, description="Relative convergence tolerance (unitless).")
+
+    params: Params
+
+    def tags(self) -> OptimizerTags:
+        return OptimizerTags(uses_x0=True, stochastic=True)
+
+    def maximize(
+        self,
+        objective: Objective,
+        bounds: FloatArray,
+        x0: Sequence[FloatArray],
+        budget: int,
+        seed: int,
+    ) -> OptimizationResult:
+        f = BudgetedObjective(objective, bounds, budget)
+        p = self.params
+        dim = f.lower.size
+        rng = np.random.default_rng(seed)
+        pop_n = p.popsize * dim
+        init = f.lower + rng.random((pop_n, dim)) * (f.upper - f.lower)
+        for i, start in enumerate(list(x0)[:pop_n]):
+            init[i] = f.clip(start)
+        status = OptimizationStatus.CONVERGED
+
+        def neg(x: FloatArray) -> float:
+            v = f(x)
+            return -v if np.isfinite(v) else _INFEASIBLE
+
+        try:
+            res = differential_evolution(
+                neg,
+                bounds=list(zip(f.lower, f.upper, strict=True)),
+                init=init,
+                mutation=p.mutation,
+                recombination=p.recombination,
+                tol=p.tol,
+                maxiter=max(1, budget // pop_n),
+                polish=False,
+                rng=np.random.default_rng(seed),
+                updating="immediate",
+            )
+            if not res.success:
+                status = OptimizationStatus.BUDGET_EXHAUSTED
+        except BudgetExhaustedError:
+            status = OptimizationStatus.BUDGET_EXHAUSTED
+        return f.result(status)
