@@ -60,6 +60,8 @@ class Plugin(abc.ABC):
     name: ClassVar[str]
     #: Pydantic model of the plugin's parameters (set by each plugin).
     Params: ClassVar[type[BaseModel]] = NoParams
+    #: Contract checks known to fail, ``{check_name: reason}`` (see baseloc_core.testing).
+    contract_xfail: ClassVar[dict[str, str]] = {}
 
     def __init__(self, params: BaseModel | dict[str, Any] | None = None) -> None:
         """Store validated parameters; nothing else happens here.
@@ -76,6 +78,14 @@ class Plugin(abc.ABC):
             params = self.Params.model_validate(params)
         self.params = params
         self._is_setup = False
+
+    @classmethod
+    def example_params(cls) -> dict[str, Any]:
+        """Params that make a usable instance, for the contract tests and documentation.
+
+        The default is ``{}`` (every field has a default); override when it does not.
+        """
+        return {}
 
     def setup(self) -> None:
         """Do the heavy, one-time preparation (idempotent). The default does nothing."""

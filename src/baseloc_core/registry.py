@@ -40,6 +40,7 @@ from baseloc_core.interfaces import (
     OptimizerTags,
     Plugin,
 )
+from baseloc_core.validation import describe
 
 GROUPS: tuple[str, ...] = tuple(INTERFACES)
 """Every entry-point group baseloc owns."""
@@ -78,9 +79,7 @@ def _check_group(group: str) -> None:
     if group not in INTERFACES:
         close = difflib.get_close_matches(group, GROUPS, n=1)
         hint = f" Did you mean '{close[0]}'?" if close else ""
-        raise PluginError(
-            f"Unknown plugin group '{group}'.{hint} Groups: {', '.join(GROUPS)}."
-        )
+        raise PluginError(f"Unknown plugin group '{group}'.{hint} Groups: {', '.join(GROUPS)}.")
 
 
 def entry_points(group: str) -> dict[str, importlib.metadata.EntryPoint]:
@@ -113,11 +112,12 @@ def plugin_class(group: str, name: str) -> type[Plugin]:
             on_load_failure_callback=_raise_load_failure,
             on_missing_entrypoints_callback=None,
         )
-        cls = manager.driver
+        cls: Any = manager.driver
     except Exception as err:
         raise PluginLoadError(group, name, target, err) from err
     validate_class(group, name, target, cls)
-    return cls  # type: ignore[no-any-return]
+    result: type[Plugin] = cls
+    return result
 
 
 def validate_class(group: str, name: str, target: str, cls: object) -> None:
@@ -144,7 +144,7 @@ def validate_class(group: str, name: str, target: str, cls: object) -> None:
     params = getattr(cls, "Params", None)
     if not (inspect.isclass(params) and issubclass(params, pydantic.BaseModel)):
         fail(f"{cls.__name__}.Params must be a pydantic model class")
-    assert inspect.isclass(params)
+    assert inspect.isclass(params) and issubclass(params, pydantic.BaseModel)
     if params.model_config.get("extra") != "forbid":
         fail(f"{cls.__name__}.Params must set model_config extra='forbid'")
 
@@ -189,7 +189,8 @@ def load_plugin(
         obj = cls(params)
     except pydantic.ValidationError as err:
         raise ConfigError(
-            f"Invalid params for plugin '{name}' of group '{group}': {err}"
+            f"Invalid params for plugin '{name}' of group '{group}': "
+            f"{describe(err, ('params',), cls.Params)}"
         ) from err
     except Exception as err:
         raise PluginLoadError(group, name, target, err) from err

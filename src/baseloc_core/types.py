@@ -52,7 +52,9 @@ def rpy_matrix(rpy: tuple[float, float, float] | list[float] | FloatArray) -> Fl
     )
 
 
-def make_transform(rotation: FloatArray, translation: FloatArray | list[float]) -> FloatArray:
+def make_transform(
+    rotation: FloatArray, translation: FloatArray | list[float] | tuple[float, ...]
+) -> FloatArray:
     """Homogeneous transform (4, 4) from a rotation (3, 3) and a translation (3,) in metres."""
     out = np.eye(4)
     out[:3, :3] = rotation
@@ -148,7 +150,7 @@ class IKSolutions:
     @property
     def counts(self) -> IntArray:
         """``(n,)`` number of valid solutions per target."""
-        return self.valid.sum(axis=1).astype(np.int64)
+        return np.asarray(self.valid.sum(axis=1), dtype=np.int64)
 
 
 class ShapeKind(enum.StrEnum):

@@ -1,0 +1,335 @@
+"""The ``baseloc`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from baseloc_core import __version__
+from baseloc_core.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_INCOMPLETE,
+    EXIT_INTERNAL,
+    EXIT_OK,
+    BaselocError,
+    ConfigError,
+)
+
+EXIT_CODES = f"""exit codes:
+  {EXIT_OK}  success (run: the plan covers the whole path)
+  {EXIT_INTERNAL}  internal error (a bug; please report it with the traceback)
+  {EXIT_BAD_INPUT}  bad input: a missing or invalid file, field, plugin or argument
+  {EXIT_INCOMPLETE}  run: a plan was written but it leaves gaps (see report.md)"""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_BAD_INPUT, f"baseloc: error: {message}. See '{self.prog} --help'.\n")
+
+
+def _say(quiet: bool) -> Callable[[str], None]:
+    start = time.perf_counter()
+
+    def progress(msg: str) -> None:
+        if not quiet:
+            print(f"[{time.perf_counter() - start:6.2f} s] {msg}", file=sys.stderr, flush=True)
+
+    return progress
+
+
+def _load(file: str | None):  # type: ignore[no-untyped-def]
+    from baseloc_core.config import load_scenario
+    from baseloc_core.scenario import load_builtin
+
+    return load_builtin() if file is None else load_scenario(file)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from baseloc_core.results import (
+        SUMMARY_HEADER,
+        plan_to_dict,
+        report_markdown,
+        summary_rows,
+        text_table,
+        write_atomic,
+        write_plan_json,
+    )
+    from baseloc_core.scenario import Run
+    from baseloc_core.verify import verify_plan
+
+    progress = _say(args.quiet)
+    scenario = _load(args.file)
+    out_dir = Path(args.out) if args.out else (scenario.output.dir or Path("out") / scenario.name)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ConfigError(f"--out: '{out_dir}' exists and is not a folder; give a folder path.")
+    progress(f"scenario '{scenario.name}': building robot, collision world and task cells")
+    t0 = time.perf_counter()
+    run = Run.build(scenario)
+    setup_s = time.perf_counter() - t0
+    progress(f"{len(run.cells)} task cells over {run.cells.path_length:.2f} m; planning")
+    plan = run.plan(progress)
+    plan.statistics.setdefault("wall_time_s", {})["setup"] = setup_s
+    t0 = time.perf_counter()
+    verification = verify_plan(
+        plan, run.robot, run.collision, run.cells, scenario.capability.continuity_gain_rad_per_m
+    )
+    plan.statistics["wall_time_s"]["verification"] = time.perf_counter() - t0
+    out_dir.mkdir(parents=True, exist_ok=True)
+    document = plan_to_dict(plan, scenario.name, scenario.model_dump(mode="json"))
+    document["verification"] = verification
+    figures: list[str] = []
+    if scenario.output.figures and not args.no_figures:
+        from baseloc_core.plotting import plot_coverage, plot_joints, plot_plan
+
+        progress("drawing figures")
+        t0 = time.perf_counter()
+        plot_plan(
+            plan,
+            run.path,
+            scenario.environment,
+            scenario.robot.footprint,
+            run.solver.reach_h,
+            scenario.name,
+            out_dir / "plan.png",
+        )
+        plot_coverage(plan, scenario.name, out_dir / "coverage.png")
+        figures = ["plan.png", "coverage.png"]
+        if plan.stages:
+            plot_joints(plan, run.cells.t_ref, scenario.name, out_dir / "joints.png")
+            figures.append("joints.png")
+        plan.statistics["wall_time_s"]["figures"] = time.perf_counter() - t0
+    write_plan_json(out_dir / "plan.json", document)
+    write_atomic(
+        out_dir / "report.md", report_markdown(plan, scenario.name, scenario.description, figures)
+    )
+    print(text_table(SUMMARY_HEADER, summary_rows(plan)))
+    status = "complete" if plan.complete else "INCOMPLETE"
+    print(
+        f"\n{scenario.name}: {status}, {100 * plan.coverage:.1f} % of "
+        f"{plan.path_length:.2f} m in {len(plan.stages)} stops; verified: "
+        f"{'yes' if verification['ok'] else 'NO'}; "
+        f"{plan.statistics.get('cost_evaluations', 0)} cost evaluations."
+    )
+    for g in plan.gaps:
+        print(f"  gap {g.t_start:.2f}-{g.t_end:.2f} m: {g.reason.label}: {g.detail}")
+    print(f"wrote {out_dir}/plan.json, report.md" + (", " + ", ".join(figures) if figures else ""))
+    if not verification["ok"]:
+        raise BaselocError(
+            "the plan failed its own verification (see 'verification' in plan.json); "
+            "this is a bug, please report it with the scenario file"
+        )
+    return EXIT_OK if plan.complete else EXIT_INCOMPLETE
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from baseloc_core.config import load_scenario
+
+    scenario = load_scenario(args.file)
+    print(
+        f"{args.file}: valid scenario '{scenario.name}' (robot {scenario.robot.plugin}, "
+        f"collision {scenario.collision.plugin}, encoder {scenario.encoder.plugin}, "
+        f"optimizer {scenario.optimizer.plugin}, planner {scenario.planner.kind})."
+    )
+    return EXIT_OK
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    from baseloc_core.config import json_schema
+
+    text = json.dumps(json_schema(), indent=2)
+    if args.out:
+        Path(args.out).write_text(text + "\n", encoding="utf-8")
+    else:
+        print(text)
+    return EXIT_OK
+
+
+def cmd_plugins(args: argparse.Namespace) -> int:
+    from baseloc_core.registry import GROUPS, describe_all
+
+    infos = describe_all()
+    broken = 0
+    for group in GROUPS:
+        print(group)
+        rows = [i for i in infos if i.group == group]
+        if not rows:
+            print("  (none installed)")
+        for info in rows:
+            state = "ok" if info.error is None else "BROKEN"
+            broken += info.error is not None
+            print(f"  {info.name:24s} {state:7s} {info.target}  [{info.distribution}]")
+            if info.error is not None:
+                print(f"      {info.error}")
+    if broken:
+        print(f"\n{broken} plugin(s) failed to load; they cannot be used until fixed.")
+    return EXIT_OK
+
+
+def cmd_ik(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from baseloc_core.registry import load_plugin
+    from baseloc_core.types import IKTargets, rpy_matrix
+
+    if len(args.values) not in (3, 4):
+        raise ConfigError(f"ik: give [FILE] X Y Z, not {len(args.values)} values.")
+    file, coords = (
+        (None, args.values) if len(args.values) == 3 else (args.values[0], args.values[1:])
+    )
+    try:
+        x, y, z = (float(v) for v in coords)
+    except ValueError as err:
+        raise ConfigError(f"ik: X Y Z must be numbers in metres ({err}).") from err
+    scenario = _load(file)
+    robot = load_plugin("baseloc.kinematic_models", scenario.robot.plugin, scenario.robot.params)
+    point = np.array([[x, y, z]])
+    rot = None
+    if robot.task_mode == "pose":
+        rpy = args.rpy if args.rpy is not None else scenario.task.tool_rpy
+        if rpy is None:
+            raise ConfigError(
+                f"robot '{robot.name}' is in pose mode: give the tool orientation with "
+                f"--rpy ROLL PITCH YAW (radians, arm base frame)."
+            )
+        rot = rpy_matrix(rpy)[None]
+    sols = robot.solve_ik(IKTargets(point, rot))
+    valid = np.nonzero(sols.valid[0])[0]
+    print(
+        f"{len(valid)} IK solution(s) of {robot.name} at ({x:g}, {y:g}, {z:g}) m, arm base frame:"
+    )
+    sign = None
+    if len(valid) and robot.tags().singularity_sign:
+        sign = robot.singularity_sign(sols.q[0, valid])
+    for n, j in enumerate(valid):
+        q = sols.q[0, j]
+        txt = "  ".join(f"{v:+.6f}" for v in q)
+        extra = f"  sign(det J) {int(sign[n]):+d}" if sign is not None else ""
+        print(f"  [{j}] q = {txt} rad{extra}")
+    return EXIT_OK
+
+
+def cmd_export_urdf(args: argparse.Namespace) -> int:
+    from baseloc_core.registry import load_plugin
+
+    scenario = _load(args.file)
+    robot = load_plugin("baseloc.kinematic_models", scenario.robot.plugin, scenario.robot.params)
+    if not robot.tags().exports_urdf:
+        raise ConfigError(
+            f"robot '{robot.name}' cannot describe itself as URDF; export-urdf works for "
+            f"models such as analytic_3r."
+        )
+    urdf = robot.urdf().urdf_xml
+    if args.out:
+        Path(args.out).write_text(urdf, encoding="utf-8")
+        print(f"wrote {args.out}")
+    else:
+        print(urdf)
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="baseloc",
+        description="Plan where a mobile manipulator must stop, stop after stop, so its arm "
+        "can follow a long continuous task path; and the joint path of every stop.",
+        epilog=EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"baseloc {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def add(name: str, help_: str) -> argparse.ArgumentParser:
+        return sub.add_parser(
+            name,
+            help=help_,
+            description=help_,
+            epilog=EXIT_CODES,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+
+    p = add(
+        "run",
+        "Plan a scenario (default: the built-in paper scenario) and write "
+        "plan.json, plan.png, coverage.png, joints.png and report.md.",
+    )
+    p.add_argument(
+        "file", nargs="?", help="scenario file (YAML or TOML); default: built-in paper_1996"
+    )
+    p.add_argument(
+        "--out", help="output folder (default: output.dir of the scenario, or out/<name>)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.set_defaults(func=cmd_run)
+
+    p = add("validate", "Check a scenario file: its shape, and every plugin's params.")
+    p.add_argument("file", help="scenario file (YAML or TOML)")
+    p.set_defaults(func=cmd_validate)
+
+    p = add("schema", "Print the JSON Schema of scenario files (installed plugins included).")
+    p.add_argument("--out", help="write to this file instead of standard output")
+    p.set_defaults(func=cmd_schema)
+
+    p = add("plugins", "List every plugin group, every registered plugin and whether it loads.")
+    p.set_defaults(func=cmd_plugins)
+
+    p = add(
+        "ik",
+        "Print every IK solution of the scenario's robot at a point of its arm "
+        "base frame (metres).",
+    )
+    p.add_argument(
+        "values",
+        nargs="+",
+        metavar="[FILE] X Y Z",
+        help="optional scenario file (default: built-in), then the point's x, y, z "
+        "in metres, arm base frame",
+    )
+    p.add_argument(
+        "--rpy",
+        type=float,
+        nargs=3,
+        metavar=("ROLL", "PITCH", "YAW"),
+        help="tool orientation for pose-mode robots, radians, arm base frame",
+    )
+    p.set_defaults(func=cmd_ik)
+
+    p = add(
+        "export-urdf",
+        "Write the URDF of the scenario's robot (e.g. an analytic_3r arm with capsule links).",
+    )
+    p.add_argument("file", nargs="?", default=None, help="scenario file; default: built-in")
+    p.add_argument("--out", help="URDF file to write (default: standard output)")
+    p.set_defaults(func=cmd_export_urdf)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``baseloc`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    try:
+        code = int(args.func(args))
+    except BaselocError as err:
+        print(f"baseloc: error: {err}", file=sys.stderr)
+        return err.exit_code
+    except KeyboardInterrupt:
+        print("baseloc: interrupted", file=sys.stderr)
+        return EXIT_INTERNAL
+    except Exception:
+        traceback.print_exc()
+        print(
+            "baseloc: internal error (a bug): please report the traceback above.", file=sys.stderr
+        )
+        return EXIT_INTERNAL
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

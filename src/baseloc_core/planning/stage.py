@@ -1,0 +1,240 @@
+"""One stage's base search: screen candidate bases, then run the stage optimizer.
+
+A stage problem is "find the base pose that covers the most of the segment [a, s] while
+covering its start" (paper eq. 13). The search space is the base x, y (and yaw when
+asked) within the horizontal reach of the segment and inside the floor region.
+
+Start points come from a deterministic screening: a fixed pattern of candidate bases on
+both sides of the segment is evaluated once per stage, and every (start, end) pair ranks
+them by its own cost to pick the optimizer's start points.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from baseloc_core.capability import CapabilityEvaluator, SegmentValue
+from baseloc_core.interfaces import StageOptimizer
+from baseloc_core.types import BasePose, CapabilityMap, FloatArray, TaskPath
+
+
+@dataclass(frozen=True)
+class SearchSettings:
+    """How a stage is searched.
+
+    Attributes
+    ----------
+    budget:
+        Cost evaluations the optimizer may spend per stage problem (count).
+    screening_points:
+        Candidate bases per stage (count).
+    optimize_yaw:
+        Whether the base heading is a decision variable.
+    yaw:
+        Heading used when it is not, radians.
+    penalty:
+        lambda of eq. 13, m^3.
+    seed:
+        Seed for the optimizer.
+    """
+
+    budget: int
+    screening_points: int
+    optimize_yaw: bool
+    yaw: float
+    penalty: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class StageJob:
+    """A stage problem, ready to run anywhere (all fields are picklable).
+
+    Attributes
+    ----------
+    start_cell, end_cell:
+        Absolute cell indices of the segment start a and end s.
+    range_start, range_stop:
+        Cells evaluated at each candidate base.
+    bounds:
+        ``(d, 2)`` bounds of the decision (x, y[, yaw]).
+    x0:
+        Start points, best first.
+    seed:
+        Optimizer seed.
+    """
+
+    start_cell: int
+    end_cell: int
+    range_start: int
+    range_stop: int
+    bounds: FloatArray
+    x0: tuple[FloatArray, ...]
+    seed: int
+
+
+@dataclass(frozen=True)
+class StageOutcome:
+    """What a stage problem found: the decision d*, its cost terms, the effort."""
+
+    base: BasePose
+    value: SegmentValue
+    n_evals: int
+    status: str
+
+
+class StageSolver:
+    """Builds and solves stage problems on one task.
+
+    Parameters
+    ----------
+    evaluator:
+        The capability evaluator of the scenario.
+    optimizer:
+        The stage optimizer.
+    path:
+        The task path (world frame).
+    settings:
+        Search settings.
+    floor_bounds:
+        ``(x_min, x_max, y_min, y_max)`` of the floor region, or ``None``.
+    """
+
+    def __init__(
+        self,
+        evaluator: CapabilityEvaluator,
+        optimizer: StageOptimizer,
+        path: TaskPath,
+        settings: SearchSettings,
+        floor_bounds: tuple[float, float, float, float] | None,
+    ) -> None:
+        self.evaluator = evaluator
+        self.optimizer = optimizer
+        self.path = path
+        self.cells = evaluator.cells
+        self.settings = settings
+        self.floor_bounds = floor_bounds
+        self.reach_h = self._horizontal_reach()
+
+    # ------------------------------------------------------------------ geometry
+    def _horizontal_reach(self) -> float:
+        """Horizontal reach of the arm at the height of the task, metres."""
+        reach = self.evaluator.reach
+        arm_z = float(self.evaluator.mount[2, 3])
+        dz = float(np.min(np.abs(self.cells.points[:, 2] - arm_z)))
+        return math.sqrt(max(reach * reach - dz * dz, 0.0)) or reach
+
+    def base_of(self, x: FloatArray) -> BasePose:
+        """The base pose of a decision vector."""
+        yaw = float(x[2]) if self.settings.optimize_yaw else self.settings.yaw
+        return BasePose(float(x[0]), float(x[1]), yaw)
+
+    def decision_of(self, base: BasePose) -> FloatArray:
+        if self.settings.optimize_yaw:
+            return np.array([base.x, base.y, base.yaw])
+        return np.array([base.x, base.y])
+
+    def eval_range(self, a: int, s: int) -> tuple[int, int]:
+        """Cells to evaluate for segment ``a..s``: from a to beyond s by the arm's span."""
+        t_far = float(self.cells.t_hi[s]) + 2.0 * self.evaluator.reach
+        stop = int(np.searchsorted(self.cells.t_lo, t_far, side="right"))
+        return a, max(min(stop, len(self.cells)), s + 1)
+
+    def bounds(self, a: int, s: int) -> FloatArray:
+        """Decision bounds: the segment's bounding box grown by the horizontal reach."""
+        pts = self.cells.points[a : s + 1]
+        lo = pts[:, :2].min(axis=0) - self.reach_h
+        hi = pts[:, :2].max(axis=0) + self.reach_h
+        if self.floor_bounds is not None:
+            x0, x1, y0, y1 = self.floor_bounds
+            lo = np.maximum(lo, [x0, y0])
+            hi = np.minimum(hi, [x1, y1])
+            hi = np.maximum(hi, lo)
+        rows = [[lo[0], hi[0]], [lo[1], hi[1]]]
+        if self.settings.optimize_yaw:
+            rows.append([-math.pi, math.pi])
+        return np.array(rows, dtype=float)
+
+    # ------------------------------------------------------------------ screening
+    def candidates(self, a: int, s: int) -> list[BasePose]:
+        """A fixed pattern of candidate bases for segments starting near ``a`` and ending
+        near ``s``: at several points along the stretch, at several distances on both
+        sides of the path (in the floor plane), and, with yaw, at four headings."""
+        n = max(self.settings.screening_points, 1)
+        t0, t1 = float(self.cells.t_ref[a]), float(self.cells.t_ref[s])
+        n_along = max(1, round(math.sqrt(n / 4)))
+        n_across = max(1, n // (2 * n_along))
+        ts = np.linspace(t0, t1, n_along + 2)[1:-1] if n_along > 1 else np.array([(t0 + t1) / 2])
+        fractions = np.linspace(0.25, 0.85, n_across)
+        eps = 1e-3 * max(t1 - t0, 1e-3)
+        out: list[BasePose] = []
+        yaws = (
+            [self.settings.yaw]
+            if not self.settings.optimize_yaw
+            else [-math.pi / 2, 0.0, math.pi / 2, math.pi]
+        )
+        for t in ts:
+            p = self.path.point_at(np.array([t - eps, t, t + eps]))
+            tangent = p[2, :2] - p[0, :2]
+            norm = float(np.linalg.norm(tangent))
+            tangent = tangent / norm if norm > 0 else np.array([1.0, 0.0])
+            normal = np.array([-tangent[1], tangent[0]])
+            for f in fractions:
+                for side in (1.0, -1.0):
+                    xy = p[1, :2] + side * f * self.reach_h * normal
+                    out.extend(BasePose(float(xy[0]), float(xy[1]), y) for y in yaws)
+        return out
+
+    def screen(self, a: int, s: int) -> list[tuple[BasePose, CapabilityMap]]:
+        """Evaluate the candidate bases of a stage over the cells ``a..`` beyond ``s``."""
+        start, stop = self.eval_range(a, s)
+        return [(b, self.evaluator.evaluate(b, start, stop)) for b in self.candidates(a, s)]
+
+    def job(
+        self,
+        a: int,
+        s: int,
+        screened: list[tuple[BasePose, CapabilityMap]],
+        n_starts: int,
+    ) -> StageJob:
+        """The stage problem of segment ``a..s``, with start points ranked from ``screened``."""
+        start, stop = self.eval_range(a, s)
+        bounds = self.bounds(a, s)
+        scored = []
+        for order, (base, cmap) in enumerate(screened):
+            if cmap.cells_start > a or cmap.cells_stop <= s:
+                continue
+            v = self.evaluator.segment_value(cmap, a, s, self.settings.penalty)
+            scored.append((-v.objective, -v.output_state, order, base))
+        scored.sort(key=lambda item: item[:3])
+        x0 = [np.clip(self.decision_of(b), bounds[:, 0], bounds[:, 1]) for *_, b in scored]
+        if not x0:
+            x0 = [bounds.mean(axis=1)]
+        return StageJob(
+            a, s, start, stop, bounds, tuple(x0[: max(n_starts, 1)]), self.settings.seed
+        )
+
+    def objective(self, job: StageJob) -> Callable[[FloatArray], float]:
+        def f(x: FloatArray) -> float:
+            cmap = self.evaluator.evaluate(self.base_of(x), job.range_start, job.range_stop)
+            return self.evaluator.segment_value(
+                cmap, job.start_cell, job.end_cell, self.settings.penalty
+            ).objective
+
+        return f
+
+    def solve(self, job: StageJob) -> StageOutcome:
+        """Run the stage optimizer on a stage problem."""
+        res = self.optimizer.maximize(
+            self.objective(job), job.bounds, list(job.x0), self.settings.budget, job.seed
+        )
+        base = self.base_of(res.x)
+        cmap = self.evaluator.evaluate(base, job.range_start, job.range_stop)
+        value = self.evaluator.segment_value(
+            cmap, job.start_cell, job.end_cell, self.settings.penalty
+        )
+        return StageOutcome(base, value, res.n_evals, res.status.value)

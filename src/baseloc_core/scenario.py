@@ -1,0 +1,202 @@
+"""Wiring a scenario into a run: plugins, task cells, evaluator, planner.
+
+``Run.build(scenario)`` loads and sets up every plugin the scenario names; ``Run.plan()``
+plans. Independent DP states go to the scenario's executor; worker processes rebuild the
+run from the scenario (``run_stage_jobs_remote``) and keep it for later jobs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+from baseloc_core.capability import CapabilityEvaluator, ContinuityRule
+from baseloc_core.config import Scenario, load_task_path, parse_scenario
+from baseloc_core.errors import ConfigError
+from baseloc_core.interfaces import (
+    CollisionBackend,
+    ExecutorFactory,
+    KinematicModel,
+    SpaceEncoder,
+    StageOptimizer,
+)
+from baseloc_core.planning.dp import DPSettings, plan_dp
+from baseloc_core.planning.greedy import plan_greedy
+from baseloc_core.planning.stage import SearchSettings, StageJob, StageOutcome, StageSolver
+from baseloc_core.registry import load_plugin
+from baseloc_core.types import Plan, TaskCells, TaskPath
+
+DEFAULT_SCENARIO = "paper_1996"
+
+Progress = Callable[[str], None]
+
+
+def builtin_scenario_path(name: str = DEFAULT_SCENARIO) -> Path:
+    """Path of a scenario file shipped inside the package."""
+    return Path(str(files("baseloc_core") / "data" / f"{name}.yaml"))
+
+
+def load_builtin(name: str = DEFAULT_SCENARIO) -> Scenario:
+    """The built-in scenario ``name`` (default: the paper's simulation study)."""
+    import yaml
+
+    path = builtin_scenario_path(name)
+    return parse_scenario(yaml.safe_load(path.read_text()), f"<built-in {name}>", path.parent)
+
+
+@dataclass
+class Run:
+    """Everything a plan needs, built once from a scenario."""
+
+    scenario: Scenario
+    robot: KinematicModel
+    collision: CollisionBackend
+    encoder: SpaceEncoder
+    optimizer: StageOptimizer
+    executor: ExecutorFactory
+    path: TaskPath
+    cells: TaskCells
+    evaluator: CapabilityEvaluator
+    solver: StageSolver
+
+    @classmethod
+    def build(cls, scenario: Scenario) -> Run:
+        """Load the plugins, encode the task and prepare collision checking."""
+        robot: KinematicModel = load_plugin(
+            "baseloc.kinematic_models", scenario.robot.plugin, scenario.robot.params
+        )
+        collision: CollisionBackend = load_plugin(
+            "baseloc.collision_backends", scenario.collision.plugin, scenario.collision.params
+        )
+        encoder: SpaceEncoder = load_plugin(
+            "baseloc.space_encoders", scenario.encoder.plugin, scenario.encoder.params
+        )
+        optimizer: StageOptimizer = load_plugin(
+            "baseloc.stage_optimizers", scenario.optimizer.plugin, scenario.optimizer.params
+        )
+        executor: ExecutorFactory = load_plugin(
+            "baseloc.executors",
+            scenario.planner.executor.plugin,
+            scenario.planner.executor.params,
+        )
+        collision.prepare(robot, scenario.robot.footprint, scenario.environment)
+        path = load_task_path(scenario.task)
+        if path.rotations is None and robot.task_mode == "pose":
+            raise ConfigError(
+                f"task: robot '{robot.name}' is in pose mode but the task gives no tool "
+                f"orientation; set task.tool_rpy or add roll, pitch, yaw columns to task.file."
+            )
+        cells = encoder.encode(path)
+        cap = scenario.capability
+        evaluator = CapabilityEvaluator(
+            robot,
+            collision,
+            cells,
+            ContinuityRule(cap.continuity_gain_rad_per_m, cap.use_singularity_sign),
+            scenario.environment.floor_region,
+        )
+        pl = scenario.planner
+        penalty = pl.penalty_lambda or float(cells.volumes.sum())
+        settings = SearchSettings(
+            budget=pl.evaluations_per_state,
+            screening_points=pl.screening_points,
+            optimize_yaw=pl.optimize_yaw,
+            yaw=pl.yaw_rad,
+            penalty=penalty,
+            seed=scenario.seed,
+        )
+        floor = scenario.environment.floor_region
+        solver = StageSolver(
+            evaluator, optimizer, path, settings, floor.bounds() if floor is not None else None
+        )
+        return cls(
+            scenario,
+            robot,
+            collision,
+            encoder,
+            optimizer,
+            executor,
+            path,
+            cells,
+            evaluator,
+            solver,
+        )
+
+    def dp_settings(self) -> DPSettings:
+        """The state grid, with the paper's values scaled to the arm's horizontal reach."""
+        pl = self.scenario.planner
+        reach = self.solver.reach_h
+        first = pl.first_states_m or [reach * f / 9.0 for f in (9, 8, 7, 6)]
+        alpha_min = pl.alpha_min_m or reach * 7.0 / 9.0
+        alpha_max = pl.alpha_max_m or reach
+        if alpha_min > alpha_max:
+            raise ConfigError(
+                f"planner: alpha_min_m ({alpha_min:g} m) exceeds alpha_max_m ({alpha_max:g} m)."
+            )
+        n_starts = getattr(self.optimizer.params, "n_starts", 1)
+        return DPSettings(
+            first_states=tuple(first),
+            alpha_min=alpha_min,
+            alpha_max=alpha_max,
+            n_states=pl.n_states,
+            max_stages=pl.max_stages,
+            n_starts=int(n_starts),
+        )
+
+    def plan(self, progress: Progress | None = None) -> Plan:
+        """Plan the scenario with its planner; independent jobs go to its executor."""
+        settings = self.dp_settings()
+        with self.executor.create() as pool:
+            serial = self.executor.name == "serial"
+            blob = self.scenario.model_dump_json()
+
+            def run_jobs(jobs: list[StageJob]) -> list[StageOutcome]:
+                if serial or len(jobs) == 1:
+                    return [self.solver.solve(j) for j in jobs]
+                futures = [pool.submit(run_stage_job_remote, blob, j) for j in jobs]
+                return [f.result() for f in futures]
+
+            if self.scenario.planner.kind == "greedy":
+                plan = plan_greedy(
+                    self.solver,
+                    settings.alpha_max,
+                    settings.max_stages,
+                    settings.n_starts,
+                    run_jobs,
+                    progress,
+                )
+            else:
+                plan = plan_dp(self.solver, settings, run_jobs, progress)
+        plan.statistics["cells"] = len(self.cells)
+        plan.statistics["evaluator_calls"] = self.evaluator.n_evaluations
+        return plan
+
+
+_WORKER_RUNS: dict[str, Run] = {}
+
+
+def run_stage_job_remote(scenario_json: str, job: StageJob) -> StageOutcome:
+    """Solve a stage problem in a worker process (the run is built once per worker)."""
+    key = hashlib.sha256(scenario_json.encode()).hexdigest()
+    run = _WORKER_RUNS.get(key)
+    if run is None:
+        run = Run.build(Scenario.model_validate_json(scenario_json))
+        _WORKER_RUNS.clear()
+        _WORKER_RUNS[key] = run
+    return run.solver.solve(job)
+
+
+def describe(run: Run) -> dict[str, Any]:
+    """A few facts about a run, for reports."""
+    return {
+        "robot": run.robot.name,
+        "dof": run.robot.dof,
+        "reach_m": run.robot.reach_m,
+        "horizontal_reach_m": run.solver.reach_h,
+        "cells": len(run.cells),
+        "path_length_m": run.cells.path_length,
+    }

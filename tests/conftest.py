@@ -1,0 +1,45 @@
+"""Shared fixtures: repository paths and the test-only plugin distribution."""
+
+from __future__ import annotations
+
+import importlib
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from stevedore import ExtensionManager
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = Path(__file__).resolve().parent / "data"
+EXAMPLES = ROOT / "examples"
+
+
+@pytest.fixture(scope="session")
+def testplugins_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The deliberately broken plugin distribution, installed into a temporary folder."""
+    target = tmp_path_factory.mktemp("testplugins")
+    subprocess.run(
+        [
+            sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
+            "--no-build-isolation", "--no-index", "--target", str(target),
+            str(ROOT / "tests" / "testplugins"),
+        ],
+        check=True,
+    )
+    return target
+
+
+@pytest.fixture
+def with_testplugins(testplugins_dir: Path) -> Iterator[Path]:
+    """Make the test-only distribution visible to entry-point discovery for one test."""
+    sys.path.insert(0, str(testplugins_dir))
+    importlib.invalidate_caches()
+    ExtensionManager.ENTRY_POINT_CACHE.clear()
+    try:
+        yield testplugins_dir
+    finally:
+        sys.path.remove(str(testplugins_dir))
+        importlib.invalidate_caches()
+        ExtensionManager.ENTRY_POINT_CACHE.clear()

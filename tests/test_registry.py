@@ -1,0 +1,150 @@
+"""The plugin registry: lazy lookup, and the three errors with their exact wording."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import baseloc_core
+from baseloc_core.errors import (
+    ConfigError,
+    PluginError,
+    PluginLoadError,
+    PluginNotFoundError,
+    PluginValidationError,
+)
+from baseloc_core.interfaces import INTERFACES
+from baseloc_core.registry import GROUPS, available, describe_all, load_plugin
+
+SHIPPED = {
+    "baseloc.kinematic_models": {"analytic_3r", "pinocchio"},
+    "baseloc.collision_backends": {"primitives", "coal"},
+    "baseloc.space_encoders": {"octree", "path_samples"},
+    "baseloc.stage_optimizers": {"nelder_mead", "grid", "differential_evolution"},
+    "baseloc.executors": {"serial", "process", "dask"},
+}
+
+
+def test_groups_are_the_interfaces() -> None:
+    assert set(GROUPS) == set(INTERFACES) == set(SHIPPED)
+
+
+@pytest.mark.parametrize("group", sorted(SHIPPED))
+def test_shipped_plugins_are_registered(group: str) -> None:
+    assert SHIPPED[group] <= set(available(group))
+
+
+def test_import_is_light() -> None:
+    code = (
+        "import sys, baseloc_core\n"
+        "bad = [m for m in sys.modules if m.startswith(('baseloc_plugins', 'pinocchio', 'coal',"
+        " 'matplotlib', 'scipy'))]\n"
+        "print(bad)\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_load_plugin_returns_ready_instance() -> None:
+    opt = baseloc_core.load_plugin("baseloc.stage_optimizers", "nelder_mead", {"n_starts": 3})
+    assert opt.name == "nelder_mead" and opt.params.n_starts == 3
+
+
+def test_unknown_name_lists_installed_and_suggests() -> None:
+    with pytest.raises(PluginNotFoundError) as info:
+        load_plugin("baseloc.stage_optimizers", "neldermead")
+    msg = str(info.value)
+    assert "No plugin named 'neldermead' in group 'baseloc.stage_optimizers'." in msg
+    assert "Did you mean 'nelder_mead'?" in msg
+    assert "Installed: differential_evolution, grid, nelder_mead" in msg
+
+
+def test_unknown_group() -> None:
+    with pytest.raises(PluginError, match=r"Unknown plugin group 'baseloc.optimizers'"):
+        load_plugin("baseloc.optimizers", "grid")
+
+
+def test_bad_params_are_config_errors() -> None:
+    with pytest.raises(ConfigError, match=r"Invalid params for plugin .nelder_mead. of group .baseloc.stage_optimizers.: params.n_starts: Input should be greater than or equal to 1 \(given: 0\)."):
+        load_plugin("baseloc.stage_optimizers", "nelder_mead", {"n_starts": 0})
+
+
+@pytest.mark.usefixtures("with_testplugins")
+class TestBrokenPlugins:
+    """Plugins of the test-only distribution, each broken in its own way."""
+
+    GROUP = "baseloc.stage_optimizers"
+
+    def test_import_failure(self) -> None:
+        with pytest.raises(PluginLoadError) as info:
+            load_plugin(self.GROUP, "broken_import")
+        assert str(info.value) == (
+            "Plugin 'broken_import' of group 'baseloc.stage_optimizers' "
+            "(baseloc_testplugins.broken:Broken) failed to load: ModuleNotFoundError: "
+            "No module named 'a_dependency_that_is_not_installed'"
+        )
+        assert isinstance(info.value.__cause__, ModuleNotFoundError)
+
+    def test_missing_target(self) -> None:
+        with pytest.raises(PluginLoadError) as info:
+            load_plugin(self.GROUP, "missing_target")
+        assert "(baseloc_testplugins.shapes:DoesNotExist) failed to load: AttributeError" in str(
+            info.value
+        )
+        assert isinstance(info.value.__cause__, AttributeError)
+
+    def test_misnamed(self) -> None:
+        with pytest.raises(PluginValidationError) as info:
+            load_plugin(self.GROUP, "misnamed")
+        assert str(info.value) == (
+            "Plugin 'misnamed' of group 'baseloc.stage_optimizers' "
+            "(baseloc_testplugins.shapes:Misnamed) does not implement its interface: "
+            "Misnamed.name is 'nelder_meed' but it is registered as 'misnamed'; "
+            "the two must be equal"
+        )
+
+    def test_not_a_subclass(self) -> None:
+        with pytest.raises(
+            PluginValidationError,
+            match=r"NotAPlugin is not a subclass of baseloc_core.interfaces.StageOptimizer",
+        ):
+            load_plugin(self.GROUP, "not_a_plugin")
+
+    def test_abstract_left(self) -> None:
+        with pytest.raises(
+            PluginValidationError, match=r"HalfDone leaves abstract methods unimplemented: maximize"
+        ):
+            load_plugin(self.GROUP, "half_done")
+
+    def test_setup_failure(self) -> None:
+        with pytest.raises(PluginLoadError) as info:
+            load_plugin(self.GROUP, "exploding_setup")
+        assert str(info.value).endswith(
+            "failed to load: RuntimeError: the licence server is unreachable"
+        )
+        assert isinstance(info.value.__cause__, RuntimeError)
+
+    def test_describe_all_lists_broken_plugins(self) -> None:
+        infos = {(i.group, i.name): i for i in describe_all()}
+        for name in ("broken_import", "missing_target", "misnamed", "not_a_plugin", "half_done"):
+            info = infos[(self.GROUP, name)]
+            assert info.error is not None and info.distribution == "baseloc-testplugins"
+        assert infos[(self.GROUP, "exploding_setup")].error is None  # fails only at setup
+        assert infos[(self.GROUP, "nelder_mead")].error is None
+
+
+def test_cli_plugins_lists_broken(testplugins_dir: Path) -> None:
+    env = {"PYTHONPATH": str(testplugins_dir), "PATH": ""}
+    out = subprocess.run(
+        [sys.executable, "-m", "baseloc_core.cli", "plugins"],
+        capture_output=True, text=True, env=env, check=True,
+    ).stdout
+    for group in GROUPS:
+        assert group in out
+    assert "broken_import            BROKEN" in out
+    assert "No module named 'a_dependency_that_is_not_installed'" in out
+    assert "nelder_mead              ok" in out
+    assert "failed to load; they cannot be used until fixed." in out

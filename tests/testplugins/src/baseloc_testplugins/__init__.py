@@ -1,0 +1,1 @@
+"""Deliberately broken baseloc plugins (test-only)."""

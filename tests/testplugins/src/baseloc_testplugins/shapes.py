@@ -1,0 +1,38 @@
+"""Plugin classes that break their interface in different ways."""
+
+from typing import ClassVar
+
+from baseloc_core.interfaces import StageOptimizer
+
+
+class Misnamed(StageOptimizer):
+    """Registered as 'misnamed' but declares another name."""
+
+    name: ClassVar[str] = "nelder_meed"
+
+    def maximize(self, objective, bounds, x0, budget, seed):  # type: ignore[no-untyped-def]
+        raise NotImplementedError
+
+
+class NotAPlugin:
+    """Not a subclass of any baseloc interface."""
+
+    name = "not_a_plugin"
+
+
+class HalfDone(StageOptimizer):
+    """Leaves the abstract method unimplemented."""
+
+    name: ClassVar[str] = "half_done"
+
+
+class ExplodingSetup(StageOptimizer):
+    """Fails in setup()."""
+
+    name: ClassVar[str] = "exploding_setup"
+
+    def setup(self) -> None:
+        raise RuntimeError("the licence server is unreachable")
+
+    def maximize(self, objective, bounds, x0, budget, seed):  # type: ignore[no-untyped-def]
+        raise NotImplementedError
