@@ -3,7 +3,7 @@
 Deliberately simple and independent of the fast code path: forward kinematics multiplies
 the textbook DH matrices of the user's convention one joint at a time; the inverse
 kinematics loops over targets, builds the polynomial in ``t = tan(theta3 / 2)`` by
-polynomial arithmetic (Craig, "Introduction to Robotics", section 4.7; Pieper 1968), takes
+polynomial arithmetic (Craig, "Introduction to Robotics", section 4.6; Pieper 1968), takes
 ``numpy.roots``, and back-substitutes both branches where the equations are of degree one.
 """
 
@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.polynomial import polynomial as npp
 
 from baseloc_core.types import FloatArray
 from baseloc_plugins.kinematics.analytic_3r import Analytic3R, DHTable
@@ -75,7 +74,8 @@ def reference_polynomial(dh: DHTable, point: FloatArray) -> FloatArray:
     """Coefficients, highest degree first, of the polynomial in ``t = tan(theta3/2)``.
 
     Every term of Craig's equations is multiplied by ``D = 1 + t^2`` (``cos theta3 D =
-    1 - t^2``, ``sin theta3 D = 2 t``), and the equation by ``D^2``. Always 5 coefficients.
+    1 - t^2``, ``sin theta3 D = 2 t``; coefficient lists lowest degree first), and the
+    equation by ``D^2``. Always 5 coefficients (the first two are 0 when it is quadratic).
     """
     base, al1, a1, al2, a2, (tx, ty, tz) = _structure(dh)
     d1, d2, d3 = dh.d
@@ -97,11 +97,9 @@ def reference_polynomial(dh: DHTable, point: FloatArray) -> FloatArray:
         out = np.zeros(5)
         out[2:] = (dr if abs(a1) <= _ZERO else dz)[::-1]
         return out
-    poly = s1**2 * npp.polymul(dr, dr) + 4 * a1**2 * npp.polymul(dz, dz)
-    poly = npp.polysub(poly, 4 * a1**2 * s1**2 * (npp.polymul(f1, f1) + npp.polymul(f2, f2)))
-    out = np.zeros(5)
-    out[5 - len(poly) :] = poly[::-1]
-    return out
+    mul = np.convolve  # product of polynomials (coefficient lists of equal order)
+    poly = s1**2 * mul(dr, dr) + 4 * a1**2 * (mul(dz, dz) - s1**2 * (mul(f1, f1) + mul(f2, f2)))
+    return np.asarray(poly[::-1], dtype=np.float64)
 
 
 def reference_solve_ik(params: Analytic3R.Params, point: FloatArray) -> list[FloatArray]:

@@ -1,12 +1,14 @@
 """``analytic_3r``: any 3R positioning arm given by DH parameters, with closed-form IK.
 
 The inverse kinematics follows Pieper's elimination (D. L. Pieper, "The kinematics of
-manipulators under computer control", PhD thesis, Stanford, 1968; as presented in
-J. J. Craig, "Introduction to Robotics", 3rd ed., section 4.7): the squared distance of the
-tool point from the first joint and its height along the first axis do not depend on
-theta1; eliminating theta2 between them leaves one equation in theta3, a quartic in
-``t = tan(theta3 / 2)``. Every real root gives one (theta1, theta2, theta3); the IK is
-vectorised over targets (batched companion-matrix eigenvalues, no Python loop per point).
+manipulators under computer control", PhD thesis, Stanford, 1968; as presented in J. J.
+Craig, "Introduction to Robotics", 3rd ed., section 4.6, "Pieper's solution when three axes
+intersect"): the squared distance of the tool point from a fixed point of the first axis
+and its height along that axis do not depend on theta1; eliminating theta2 between them
+leaves one equation in theta3, a quartic in ``t = tan(theta3 / 2)``. Every real root gives
+one (theta1, theta2, theta3); the IK is vectorised over targets (batched companion-matrix
+eigenvalues, no Python loop per point). Craig writes the wrist centre of a 6R arm; here the
+same point is the tool point of the 3R arm.
 
 Frames
 ------
@@ -115,15 +117,27 @@ def _trans(x: float, y: float, z: float) -> FloatArray:
 def _times_rz(frames: FloatArray, angle: FloatArray) -> FloatArray:
     """``frames @ Rz(angle)`` for batches ``(m, 4, 4)`` and ``(m,)``."""
     c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
-    out = frames.copy()
+    out = np.array(frames)
     out[:, :, 0] = frames[:, :, 0] * c + frames[:, :, 1] * s
     out[:, :, 1] = frames[:, :, 1] * c - frames[:, :, 0] * s
     return out
 
 
-def _wrap(angle: FloatArray) -> FloatArray:
-    """Angles brought to [-pi, pi)."""
-    return np.asarray((angle + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
+def _times(frames: FloatArray, constant: FloatArray) -> FloatArray:
+    """``frames @ constant`` for a batch ``(m, 4, 4)``, as one (4 m, 4) x (4, 4) product."""
+    return np.asarray((frames.reshape(-1, 4) @ constant).reshape(frames.shape))
+
+
+def _rotate_z(v: FloatArray, c: FloatArray, s: FloatArray) -> FloatArray:
+    """``Rz v`` for vectors ``v`` ``(m, ..., 3)`` and the cosines, sines ``(m,)``."""
+    c, s = c.reshape(-1, *[1] * (v.ndim - 2)), s.reshape(-1, *[1] * (v.ndim - 2))
+    x, y = v[..., 0], v[..., 1]
+    return np.stack([c * x - s * y, s * x + c * y, v[..., 2]], axis=-1)
+
+
+def _z_cross(v: FloatArray) -> FloatArray:
+    """``e_z x v`` for vectors ``v`` ``(..., 3)``."""
+    return np.stack([-v[..., 1], v[..., 0], np.zeros_like(v[..., 0])], axis=-1)
 
 
 # Trigonometric polynomials in theta3: an affine one is [c0, c_cos, c_sin]; a quadratic one
@@ -295,8 +309,7 @@ class Analytic3R(KinematicModel):
         self._d = np.array(d, dtype=float)
         self._offset = np.array(dh.theta_offset, dtype=float)
         # tool point in modified frame 3: Tx(a3) Rx(alpha3) tool (standard), tool (modified)
-        tool3 = (_trans(a3, 0.0, 0.0) @ _rx(al3) @ np.array([*dh.tool, 1.0]))[:3]
-        self._tool3 = tool3
+        self._tool3 = tool3 = (_trans(a3, 0.0, 0.0) @ _rx(al3) @ np.array([*dh.tool, 1.0]))[:3]
         self._base = base
         self._lower = np.array(p.joint_lower, dtype=float)
         self._upper = np.array(p.joint_upper, dtype=float)
@@ -316,6 +329,8 @@ class Analytic3R(KinematicModel):
             sum(np.linalg.norm(s.p1 - s.p0) for s in self._segments if s.name != "pedestal")
         )
         self._scale = max(self._reach, _ZERO_LENGTH_M)
+        self._a1_zero = abs(self._a1) <= _ZERO_REL * self._scale
+        self._s1_zero = abs(math.sin(self._al1)) <= _ZERO_REL
         self._check_structure()
         self._model = self._elimination_model(self._a1, self._al1)
         self._is_setup = True
@@ -332,8 +347,6 @@ class Analytic3R(KinematicModel):
 
     def _check_structure(self) -> None:
         scale = self._scale
-        self._a1_zero = abs(self._a1) <= _ZERO_REL * scale
-        self._s1_zero = abs(math.sin(self._al1)) <= _ZERO_REL
         if self._a1_zero and self._s1_zero:
             raise ConfigError(
                 "analytic_3r: the axes of joints 1 and 2 coincide (a1 = 0 and sin(alpha1) = 0), "
@@ -345,10 +358,10 @@ class Analytic3R(KinematicModel):
         unit = self._elimination_model(self._a1 / scale, self._al1, 1.0 / scale)
         if max(float(np.abs(v[1:]).max()) for v in unit[2:]) <= _ZERO_REL:
             raise ConfigError(
-                "analytic_3r: the position of the tool point does not depend on joint 3 in a "
-                "way that fixes it (the tool point lies on axis 3, axes 2 and 3 coincide, all "
-                "three axes are parallel, or all three meet in one point), so targets have no "
-                "or infinitely many solutions; change the DH parameters or the tool point."
+                "analytic_3r: joint 3 cannot be found from the tool position (the tool point "
+                "lies on axis 3, axes 2 and 3 coincide, all three axes are parallel, or all "
+                "three meet in one point), so a target has no or infinitely many solutions; "
+                "change the DH parameters or the tool point."
             )
 
     def _elimination_model(
@@ -356,7 +369,7 @@ class Analytic3R(KinematicModel):
     ) -> tuple[float, float, FloatArray, FloatArray, FloatArray]:
         """Coefficients of the equation in theta3 left after eliminating theta1, theta2.
 
-        Craig section 4.7 (eqs. for Pieper's method), in the internal modified-DH form: the
+        Craig section 4.6 (Pieper's method), in the internal modified-DH form: the
         tool point seen from frame 2 is ``f(theta3) = Rx(alpha2) Tx(a2) Rz(theta3) Tz(d3)
         tool3``; with ``k1 = f1, k2 = -f2``, ``k3 = |f|^2 + a1^2 + d2^2 + 2 d2 f3`` and
         ``k4 = cos(alpha1) (f3 + d2)``, a target at squared distance ``r`` from the foot of
@@ -472,13 +485,11 @@ class Analytic3R(KinematicModel):
     def _joint_frames(self, q: FloatArray) -> FloatArray:
         """``(m, 5, 4, 4)``: A, joint frames 1-3 and the tool pose, for ``q`` ``(m, 3)``."""
         m = q.shape[0]
-        out = np.empty((m, 5, 4, 4))
-        out[:, 0] = np.eye(4)
-        out[:, 1] = _times_rz(np.broadcast_to(self._base, (m, 4, 4)), q[:, 0])
-        out[:, 2] = _times_rz(out[:, 1] @ self._o2, q[:, 1])
-        out[:, 3] = _times_rz(out[:, 2] @ self._o3, q[:, 2])
-        out[:, 4] = out[:, 3] @ self._o_tool
-        return out
+        j1 = _times_rz(np.broadcast_to(self._base, (m, 4, 4)), q[:, 0])
+        j2 = _times_rz(_times(j1, self._o2), q[:, 1])
+        j3 = _times_rz(_times(j2, self._o3), q[:, 2])
+        a = np.broadcast_to(np.eye(4), (m, 4, 4))
+        return np.stack([a, j1, j2, j3, _times(j3, self._o_tool)], axis=1)
 
     @staticmethod
     def _as_q(q: FloatArray) -> FloatArray:
@@ -499,13 +510,25 @@ class Analytic3R(KinematicModel):
         return np.ascontiguousarray(self._joint_frames(self._as_q(q))[:, :4])
 
     def _position_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Tool points ``(m, 3)`` and position Jacobians ``(m, 3, 3)`` (columns
-        ``z_i x (p - o_i)``, frame A) at ``q`` ``(m, 3)``."""
-        frames = self._joint_frames(q)
-        p = frames[:, 4, :3, 3]
-        axes = frames[:, 1:4, :3, 2]
-        arms = p[:, None, :] - frames[:, 1:4, :3, 3]
-        return p, np.swapaxes(np.cross(axes, arms), 1, 2)
+        """Tool points ``(m, 3)`` in A and position Jacobians ``(m, 3, 3)`` at ``q`` ``(m, 3)``.
+
+        Column i is ``z_i x (p - o_i)``: in joint frame i it is ``e_z x v_i`` with ``v_i``
+        the tool point seen from that frame; points and columns are carried outwards
+        frame by frame with vector operations only (no 4x4 products).
+        """
+        c, s = np.cos(q).T, np.sin(q).T
+        v3 = np.broadcast_to(self._o_tool[:3, 3], q.shape)
+        cols = _z_cross(v3)[:, None, :]  # column 3, in joint frame 3
+        # into joint frame 2: x_2 = R_O3 Rz(q3) x_3 + t_O3 (columns: no translation)
+        v2 = _rotate_z(v3, c[2], s[2]) @ self._o3[:3, :3].T + self._o3[:3, 3]
+        cols = _rotate_z(cols, c[2], s[2]) @ self._o3[:3, :3].T
+        cols = np.concatenate([_z_cross(v2)[:, None, :], cols], axis=1)
+        v1 = _rotate_z(v2, c[1], s[1]) @ self._o2[:3, :3].T + self._o2[:3, 3]
+        cols = _rotate_z(cols, c[1], s[1]) @ self._o2[:3, :3].T
+        cols = np.concatenate([_z_cross(v1)[:, None, :], cols], axis=1)
+        point = _rotate_z(v1, c[0], s[0]) @ self._base[:3, :3].T + self._base[:3, 3]
+        cols = _rotate_z(cols, c[0], s[0]) @ self._base[:3, :3].T
+        return point, np.swapaxes(cols, 1, 2)
 
     def jacobian_det(self, q: FloatArray) -> FloatArray:
         """Determinant ``(m,)`` of the 3x3 position Jacobian d(tool point)/dq, m^3/rad^3.
@@ -534,6 +557,7 @@ class Analytic3R(KinematicModel):
         return x, y, z, x * x + y * y + z * z
 
     def _trig_coefficients(self, r: FloatArray, z: FloatArray) -> FloatArray:
+        """``(n, 5)`` coefficients of E(theta3) for targets at ``r``, ``z`` (see below)."""
         e_rr, e_zz, e_r, e_z, e_0 = self._model
         coef = r[:, None] * e_r + z[:, None] * e_z + e_0
         coef[:, 0] += e_rr * r * r + e_zz * z * z
@@ -606,8 +630,9 @@ class Analytic3R(KinematicModel):
         x, y, z, r = self._target_coordinates(points)
         coef = self._trig_coefficients(r, z)
         reduced = self._a1_zero or self._s1_zero
-        th3 = np.repeat(self._roots_degree1(coef), 2, axis=1) if reduced else None
-        if th3 is None:
+        if reduced:  # two theta3 roots, each with two theta2 branches
+            th3 = np.repeat(self._roots_degree1(coef), 2, axis=1)
+        else:
             th3 = self._roots_degree2(coef)
         # f(theta3): the tool point in frame 2 (see _elimination_model)
         tx, ty, tz = self._tool3
@@ -650,20 +675,27 @@ class Analytic3R(KinematicModel):
         c2, s2 = np.cos(th2), np.sin(th2)
         g1 = a1 + c2 * f1 - s2 * f2
         g2 = c1 * (s2 * f1 + c2 * f2) - s1 * (f3 + d2)
-        # (x + i y) = exp(i theta1) (g1 + i g2); on axis 1 theta1 is free and atan2 picks one
-        th1 = np.arctan2(y, x)[:, None] - np.arctan2(g2, g1)
+        # (x + i y) = exp(i theta1) (g1 + i g2). On axis 1 (x = y = g1 = g2 = 0) theta1 is
+        # free: pick 0, so that both copies of the double root give one solution.
+        on_axis = np.hypot(x, y) <= _ZERO_LENGTH_M * self._scale
+        th1 = np.where(on_axis[:, None], 0.0, np.arctan2(y, x)[:, None] - np.arctan2(g2, g1))
         return np.stack([th1, th2, th3], axis=2)
 
     def _polish(self, q: FloatArray, points: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Newton steps ``q -= pinv(J) (p(q) - target)`` on the finite rows of ``q``
-        ``(N, 3)``, each kept only where it lowers the residual; returns q, residual (m)."""
+        """Newton steps ``q -= J^-1 (p(q) - target)`` on the finite rows of ``q`` ``(N, 3)``
+        (pseudo-inverse near singularities), each kept only where it lowers the residual;
+        returns the polished q and the residuals ``(N,)``, metres (inf for NaN rows)."""
         residual = np.full(q.shape[0], np.inf)
         live = np.isfinite(q).all(axis=1)
         qs, target = q[live], points[live]
         pos, jac = self._position_jacobian(qs)
         err = np.linalg.norm(pos - target, axis=1)
         for _ in range(_NEWTON_STEPS):
-            step = np.einsum("nij,nj->ni", np.linalg.pinv(jac), pos - target)
+            singular = np.abs(np.linalg.det(jac)) <= 1e-6 * self._scale**3
+            step = np.empty_like(qs)
+            rhs = pos - target
+            step[~singular] = np.linalg.solve(jac[~singular], rhs[~singular, :, None])[..., 0]
+            step[singular] = np.einsum("nij,nj->ni", np.linalg.pinv(jac[singular]), rhs[singular])
             trial = qs - step
             pos_t, jac_t = self._position_jacobian(trial)
             err_t = np.linalg.norm(pos_t - target, axis=1)
@@ -718,9 +750,11 @@ class Analytic3R(KinematicModel):
         q = q.reshape(n, 4, 3)
         tol = max(1e-9, 1e-13 * self._reach)
         valid = (residual <= tol).reshape(n, 4) & in_limits.reshape(n, 4)
+        # representatives lie within pi of the middle of the limits: |difference| <= 2 pi
         for j in range(1, 4):
             for i in range(j):
-                same = (np.abs(_wrap(q[:, i] - q[:, j])) < _DISTINCT_RAD).all(axis=1)
+                gap = np.abs(q[:, i] - q[:, j])
+                same = (np.minimum(gap, 2 * np.pi - gap) < _DISTINCT_RAD).all(axis=1)
                 valid[:, j] &= ~(valid[:, i] & same)
         q[~valid] = np.nan
         order = np.argsort(~valid, axis=1, kind="stable")
@@ -875,13 +909,13 @@ class Analytic3R(KinematicModel):
                 dc = c - com
                 inertia += i_c + m * (float(dc @ dc) * np.eye(3) - np.outer(dc, dc))
         x, y, z = (repr(float(v)) for v in com)
-        i = inertia
+        i = inertia.tolist()
         return [
             "    <inertial>",
             f'      <origin xyz="{x} {y} {z}" rpy="0 0 0"/>',
-            f'      <mass value="{mass!r}"/>',
-            f'      <inertia ixx="{i[0, 0]!r}" ixy="{i[0, 1]!r}" ixz="{i[0, 2]!r}" '
-            f'iyy="{i[1, 1]!r}" iyz="{i[1, 2]!r}" izz="{i[2, 2]!r}"/>',
+            f'      <mass value="{float(mass)!r}"/>',
+            f'      <inertia ixx="{i[0][0]!r}" ixy="{i[0][1]!r}" ixz="{i[0][2]!r}" '
+            f'iyy="{i[1][1]!r}" iyz="{i[1][2]!r}" izz="{i[2][2]!r}"/>',
             "    </inertial>",
         ]
 
