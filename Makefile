@@ -28,5 +28,15 @@ lint: $(STAMP)  ## ruff and mypy on src/
 bench: $(STAMP)  ## the benchmark suite; writes benchmarks/results/*.json and results.md
 	$(BIN)/python benchmarks/run.py
 
+figures: $(STAMP)  ## re-draw the figures of README.md and docs/ from fresh runs
+	$(BIN)/baseloc run --quiet --out out/paper_1996
+	$(BIN)/baseloc run examples/paper_1996_free.yaml --quiet --out out/paper_1996_free
+	mkdir -p docs/figures
+	for s in paper_1996 paper_1996_free; do \
+	  cp out/$$s/plan.png docs/figures/$${s}_plan.png; \
+	  cp out/$$s/coverage.png docs/figures/$${s}_coverage.png; \
+	done
+	cp out/paper_1996/joints.png docs/figures/paper_1996_joints.png
+
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache

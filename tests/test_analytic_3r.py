@@ -429,7 +429,9 @@ def test_tags_and_properties() -> None:
     np.testing.assert_allclose(m.mount[:3, 3], [0.1, 0.2, 0.9])
     q = np.random.default_rng(15).uniform(-np.pi, np.pi, (2000, 3))
     assert np.linalg.norm(m.forward(q)[:, :3, 3], axis=1).max() <= m.reach_m
-    assert m.reach_m == pytest.approx(5.5)  # d2 + r2 + d3 + d4 (segments, pedestal excepted)
+    # a tight bound: the true maximum for this arm is 4.6623 m (dense grid), the segment
+    # sum d2 + r2 + d3 + d4 = 5.5 m is the loose one
+    assert 4.6622 <= m.reach_m <= 4.6623 + 0.02
 
 
 def _dh_chain_points(dh: DHTable, q: np.ndarray) -> list[np.ndarray]:

@@ -186,29 +186,34 @@ class _EvaluatorBase:
     def evaluate(self, base: BasePose, start: int = 0, stop: int | None = None) -> CapabilityMap:
         raise NotImplementedError
 
-    def segment_value(self, cmap: CapabilityMap, a: int, s: int, penalty: float) -> SegmentValue:
+    def segment_value(
+        self, cmap: CapabilityMap, a: int, s: int, penalty: float, reach_weight: float = 0.0
+    ) -> SegmentValue:
         """Stage cost of the segment of cells ``a..s`` (absolute, inclusive) from ``cmap``.
 
         The chosen chain is the one through the segment start with the largest return, or,
         when no chain covers the start, the chain of the segment with the largest return,
         penalised by ``penalty`` (eq. 13). Returns count only the cells up to ``s``; the
-        output state is where the chain really ends (eq. 7).
+        output state is where the chain really ends (eq. 7). Ties between equal returns
+        are broken by the output state: the objective adds ``reach_weight`` (m^3 per
+        metre) times the arc length the chain reaches beyond the segment start; with a
+        weight below one cell volume per path length this never outweighs a cell.
         """
         off = cmap.cells_start
         ra, rs = a - off, s - off
         t_hi = self.cells.t_hi
+        t_a = float(self.cells.t_lo[a])
         if 0 <= ra < cmap.n_cells:
             free_a = np.nonzero(cmap.free[ra])[0]
             if free_a.size:
                 ends = cmap.run_end[ra, free_a]
-                clipped = np.minimum(ends, rs)
-                vols = cmap.cum_volume[clipped + 1] - cmap.cum_volume[ra]
-                j = int(np.argmax(vols))
-                r = float(vols[j])
+                vols = cmap.cum_volume[np.minimum(ends, rs) + 1] - cmap.cum_volume[ra]
+                j = int(np.argmax(vols + reach_weight * t_hi[off + ends]))
+                r, reached = float(vols[j]), float(t_hi[off + ends[j]])
                 return SegmentValue(
-                    objective=r,
+                    objective=r + reach_weight * (reached - t_a),
                     stage_return=r,
-                    output_state=float(t_hi[off + ends[j]]),
+                    output_state=reached,
                     start_included=True,
                     first_cell=a,
                     last_cell=off + int(ends[j]),
@@ -216,34 +221,29 @@ class _EvaluatorBase:
                 )
         # no chain through the start: best chain starting inside the segment
         lo, hi = max(ra, 0), min(rs, cmap.n_cells - 1)
-        best = (-1.0, -1, -1, -1)
         if lo <= hi:
-            free = cmap.free[lo : hi + 1].copy()
+            starts = cmap.free[lo : hi + 1].copy()
             # chain starts: free nodes without a predecessor inside [lo, hi]
             if hi > lo:
                 nxt = cmap.next_node[lo:hi]
                 rows, cols = np.nonzero(nxt >= 0)
-                free[rows + 1, nxt[rows, cols]] = False
-            rows, cols = np.nonzero(free)
+                starts[rows + 1, nxt[rows, cols]] = False
+            rows, cols = np.nonzero(starts)
             if rows.size:
                 ends = cmap.run_end[lo + rows, cols]
-                clipped = np.minimum(ends, rs)
-                vols = cmap.cum_volume[clipped + 1] - cmap.cum_volume[lo + rows]
-                j = int(np.argmax(vols))
-                best = (float(vols[j]), lo + int(rows[j]), int(ends[j]), int(cols[j]))
-        r, first, last, node = best
-        if first < 0:
-            start_t = float(self.cells.t_lo[a])
-            return SegmentValue(-penalty, 0.0, start_t, False, -1, -1, -1)
-        return SegmentValue(
-            objective=r - penalty,
-            stage_return=r,
-            output_state=float(t_hi[off + last]),
-            start_included=False,
-            first_cell=off + first,
-            last_cell=off + last,
-            node=node,
-        )
+                vols = cmap.cum_volume[np.minimum(ends, rs) + 1] - cmap.cum_volume[lo + rows]
+                j = int(np.argmax(vols + reach_weight * t_hi[off + ends]))
+                r, reached = float(vols[j]), float(t_hi[off + ends[j]])
+                return SegmentValue(
+                    objective=r + reach_weight * (reached - t_a) - penalty,
+                    stage_return=r,
+                    output_state=reached,
+                    start_included=False,
+                    first_cell=off + lo + int(rows[j]),
+                    last_cell=off + int(ends[j]),
+                    node=int(cols[j]),
+                )
+        return SegmentValue(-penalty, 0.0, t_a, False, -1, -1, -1)
 
 
 class CapabilityEvaluator(_EvaluatorBase):

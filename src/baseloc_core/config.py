@@ -173,7 +173,11 @@ class Scenario(_Section):
     version: Literal[1] = Field(1, description="Scenario file format version.")
     name: str = Field(description="Short name of the scenario (used for output folders).")
     description: str = Field("", description="Free text.")
-    seed: int = Field(0, ge=0, description="Seed of every random choice (same seed, same plan).")
+    seed: int = Field(
+        0,
+        ge=0,
+        description="Seed of every random choice (an integer, unitless): same seed, same plan.",
+    )
     robot: RobotSection = Field(default_factory=RobotSection)
     collision: CollisionSection = Field(default_factory=CollisionSection)
     environment: Environment = Field(default_factory=Environment)

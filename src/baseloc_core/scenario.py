@@ -107,6 +107,7 @@ class Run:
             optimize_yaw=pl.optimize_yaw,
             yaw=pl.yaw_rad,
             penalty=penalty,
+            reach_weight=0.5 * float(cells.volumes.min()) / max(cells.path_length, 1e-9),
             seed=scenario.seed,
         )
         floor = scenario.environment.floor_region

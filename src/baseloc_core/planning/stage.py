@@ -38,6 +38,9 @@ class SearchSettings:
         Heading used when it is not, radians.
     penalty:
         lambda of eq. 13, m^3.
+    reach_weight:
+        Tie-break weight of the output state in the stage objective, m^3 per metre
+        (see ``CapabilityEvaluator.segment_value``).
     seed:
         Seed for the optimizer.
     """
@@ -47,6 +50,7 @@ class SearchSettings:
     optimize_yaw: bool
     yaw: float
     penalty: float
+    reach_weight: float
     seed: int
 
 
@@ -119,6 +123,7 @@ class StageSolver:
         self.settings = settings
         self.floor_bounds = floor_bounds
         self.reach_h = self._horizontal_reach()
+        self._weights = (settings.penalty, settings.reach_weight)
 
     # ------------------------------------------------------------------ geometry
     def _horizontal_reach(self) -> float:
@@ -208,7 +213,7 @@ class StageSolver:
         for order, (base, cmap) in enumerate(screened):
             if cmap.cells_start > a or cmap.cells_stop <= s:
                 continue
-            v = self.evaluator.segment_value(cmap, a, s, self.settings.penalty)
+            v = self.evaluator.segment_value(cmap, a, s, *self._weights)
             scored.append((-v.objective, -v.output_state, order, base))
         scored.sort(key=lambda item: item[:3])
         x0 = [np.clip(self.decision_of(b), bounds[:, 0], bounds[:, 1]) for *_, b in scored]
@@ -222,7 +227,7 @@ class StageSolver:
         def f(x: FloatArray) -> float:
             cmap = self.evaluator.evaluate(self.base_of(x), job.range_start, job.range_stop)
             return self.evaluator.segment_value(
-                cmap, job.start_cell, job.end_cell, self.settings.penalty
+                cmap, job.start_cell, job.end_cell, *self._weights
             ).objective
 
         return f
@@ -235,6 +240,6 @@ class StageSolver:
         base = self.base_of(res.x)
         cmap = self.evaluator.evaluate(base, job.range_start, job.range_stop)
         value = self.evaluator.segment_value(
-            cmap, job.start_cell, job.end_cell, self.settings.penalty
+            cmap, job.start_cell, job.end_cell, *self._weights
         )
         return StageOutcome(base, value, res.n_evals, res.status.value)

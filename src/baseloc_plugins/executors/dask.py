@@ -53,7 +53,9 @@ class DaskExecutorFactory(ExecutorFactory):
             None, description="Scheduler address, e.g. 'tcp://10.0.0.5:8786'; none: local."
         )
         n_workers: int = Field(2, ge=1, description="Local cluster: worker processes (count).")
-        threads_per_worker: int = Field(1, ge=1, description="Local cluster: threads each.")
+        threads_per_worker: int = Field(
+            1, ge=1, description="Local cluster: threads per worker (count)."
+        )
 
     params: Params
 

@@ -325,15 +325,45 @@ class Analytic3R(KinematicModel):
         self._o_tool = o_tool
 
         self._segments = self._build_segments(a3)
-        self._reach = float(
+        span = float(
             sum(np.linalg.norm(s.p1 - s.p0) for s in self._segments if s.name != "pedestal")
         )
-        self._scale = max(self._reach, _ZERO_LENGTH_M)
+        self._scale = max(span, _ZERO_LENGTH_M)
         self._a1_zero = abs(self._a1) <= _ZERO_REL * self._scale
         self._s1_zero = abs(math.sin(self._al1)) <= _ZERO_REL
         self._check_structure()
         self._model = self._elimination_model(self._a1, self._al1)
+        self._reach = self._reach_bound()
         self._is_setup = True
+
+    def _reach_bound(self, tol_m: float = 0.01) -> float:
+        """A rigorous upper bound of the tool's distance from the origin of A, metres.
+
+        q1 turns about an axis through the origin of B, so ``f = |tool - B_t|`` depends on
+        (q2, q3) only. Turning joint i by d moves the tool by at most ``L_i * d``, where
+        ``L_i`` is the length of the chain after joint i; so on a square of (q2, q3) of
+        width h, ``f(centre) + (L_2 + L_3) * h / 2`` bounds f. Branch and bound keeps the
+        squares whose bound reaches the best value seen and halves them until the margin
+        is below ``tol_m`` (or too many squares tie, as on a ridge of maxima): the result
+        is a bound, within ``tol_m`` of the true maximum when the refinement completes.
+        """
+        lever = sum(
+            float(np.linalg.norm(s.p1 - s.p0)) for s in self._segments if s.frame >= 2
+        ) + sum(float(np.linalg.norm(s.p1 - s.p0)) for s in self._segments if s.frame >= 3)
+        n = 48
+        h = 2.0 * math.pi / n
+        g = -math.pi + h * (np.arange(n) + 0.5)
+        centres = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+        quarter = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]])
+        while True:
+            q = np.column_stack([np.zeros(len(centres)), centres])
+            f = np.linalg.norm(self._joint_frames(q)[:, 4, :3, 3] - self._base[:3, 3], axis=1)
+            upper = f + lever * h / 2.0
+            keep = upper >= f.max()
+            if lever * h / 2.0 < tol_m or keep.sum() > 4096:  # a ridge: stop, still a bound
+                return float(np.linalg.norm(self._base[:3, 3]) + upper[keep].max())
+            h /= 2.0
+            centres = (centres[keep][:, None, :] + quarter[None] * (h / 2.0)).reshape(-1, 2)
 
     @property
     def _p(self) -> Analytic3R.Params:
@@ -470,8 +500,8 @@ class Analytic3R(KinematicModel):
 
     @property
     def reach_m(self) -> float:
-        """Sum of the link segment lengths (pedestal excepted), metres: by the triangle
-        inequality an upper bound of the tool point's distance from the origin of A."""
+        """Upper bound of the tool point's distance from the origin of A, metres (see
+        ``_reach_bound``)."""
         self._ready()
         return self._reach
 

@@ -29,7 +29,7 @@ class DifferentialEvolution(StageOptimizer):
     class Params(BaseModel):
         model_config = ConfigDict(extra="forbid", frozen=True)
 
-        popsize: int = Field(8, ge=4, description="Population size multiplier (per dimension).")
+        popsize: int = Field(8, ge=4, description="Population size per dimension (count).")
         mutation: float = Field(0.7, gt=0, lt=2, description="Differential weight F (unitless).")
         recombination: float = Field(0.8, ge=0, le=1, description="Crossover probability.")
         tol: float = Field(1e-3, ge=0, description="Relative convergence tolerance (unitless).")

@@ -29,7 +29,9 @@ class GridSearch(StageOptimizer):
         model_config = ConfigDict(extra="forbid", frozen=True)
 
         points_per_axis: int = Field(9, ge=2, description="Grid points per axis (count).")
-        refinements: int = Field(2, ge=0, description="Zoom-in rounds around the best point.")
+        refinements: int = Field(
+            2, ge=0, description="Zoom-in rounds around the best point (count)."
+        )
 
     params: Params
 

@@ -30,7 +30,9 @@ class NelderMead(StageOptimizer):
     class Params(BaseModel):
         model_config = ConfigDict(extra="forbid", frozen=True)
 
-        n_starts: int = Field(2, ge=1, description="Simplex searches, from the best start points.")
+        n_starts: int = Field(
+            2, ge=1, description="Simplex searches, from the best start points (count)."
+        )
         initial_step: float = Field(
             0.5,
             gt=0,
@@ -41,7 +43,10 @@ class NelderMead(StageOptimizer):
             0.01, gt=0, description="Convergence: simplex size, in the units of x (metres)."
         )
         fatol: float = Field(
-            1e-9, ge=0, description="Convergence: spread of objective values (objective units)."
+            1e-9,
+            ge=0,
+            description="Convergence: spread of objective values (objective units: m^3 for the "
+            "stage cost, unitless otherwise).",
         )
 
     params: Params
