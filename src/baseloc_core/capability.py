@@ -336,6 +336,17 @@ class CapabilityEvaluator(_EvaluatorBase):
             cum_volume=np.concatenate([[0.0], np.cumsum(self.cells.volumes[start:stop])]),
         )
 
+    def forget(self) -> None:
+        """Drop warm-start seeds and, for models that use seeds, the cached maps.
+
+        With a seeded (numerical) model a map depends on the bases evaluated before it;
+        forgetting at the start of every stage problem makes each problem's result a
+        function of its inputs alone, so serial and parallel runs give the same plan.
+        """
+        self._seeds = None
+        if self.accepts_seeds:
+            self._cache.clear()
+
     def _remember_seeds(self, start: int, stop: int, q: FloatArray, valid: np.ndarray) -> None:
         if self._seeds is None:
             self._seeds = np.full((len(self.cells), self.k, self.dof), np.nan)

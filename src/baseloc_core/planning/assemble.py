@@ -6,9 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baseloc_core.capability import SegmentValue, unwrap_path
-from baseloc_core.planning.stage import StageSolver
-from baseloc_core.types import BasePose, CapabilityMap, Gap, NodeStatus, Stage
+from baseloc_core.planning.stage import StageOutcome, StageSolver
+from baseloc_core.types import BasePose, Gap, NodeStatus, Stage
 
 _REASON_TEXT = {
     NodeStatus.OUT_OF_REACH: "no IK solution within the joint limits",
@@ -22,39 +21,42 @@ _REASON_TEXT = {
 
 @dataclass(frozen=True)
 class Decision:
-    """A stage decision on the chosen sequence: the base and what it covers."""
+    """A stage decision on the chosen sequence: the base, what it covers, and why not more.
 
-    base: BasePose
-    value: SegmentValue
+    ``outcome`` is what the stage problem returned (its joint path and the status of every
+    evaluated cell); the segment is ``segment_start..segment_end`` and the evaluated cells
+    start at ``range_start``.
+    """
+
+    outcome: StageOutcome
     segment_start: int
     segment_end: int
     range_start: int
-    range_stop: int
+
+    @property
+    def base(self) -> BasePose:
+        return self.outcome.base
 
 
 def stages_of(solver: StageSolver, decisions: list[Decision]) -> list[Stage]:
     """The stages of the decisions that cover something, with their joint paths."""
     out: list[Stage] = []
-    ev = solver.evaluator
+    cells = solver.cells
     for d in decisions:
-        v = d.value
+        v = d.outcome.value
         if v.first_cell < 0:
             continue
-        cmap = ev.evaluate(d.base, d.range_start, d.range_stop)
-        off = cmap.cells_start
-        nodes = cmap.follow(v.first_cell - off, v.node, v.last_cell - off)
-        rel = np.arange(v.first_cell, v.last_cell + 1) - off
-        q = unwrap_path(cmap.q[rel, nodes], ev.wraps)
+        span = np.arange(v.first_cell, v.last_cell + 1)
         out.append(
             Stage(
                 index=len(out) + 1,
                 base=d.base,
-                t_start=float(solver.cells.t_lo[v.first_cell]),
-                t_end=float(solver.cells.t_hi[v.last_cell]),
-                cells=np.arange(v.first_cell, v.last_cell + 1),
-                branch=nodes,
-                joint_path=q,
-                volume=cmap.run_volume(v.first_cell - off, v.last_cell - off),
+                t_start=float(cells.t_lo[v.first_cell]),
+                t_end=float(cells.t_hi[v.last_cell]),
+                cells=span,
+                branch=d.outcome.nodes,
+                joint_path=d.outcome.joint_path,
+                volume=float(cells.volumes[span].sum()),
             )
         )
     return out
@@ -71,13 +73,11 @@ def gaps_of(solver: StageSolver, decisions: list[Decision], stages: list[Stage])
         return []
     reasons = np.full(n, -1, dtype=np.int64)
     where: list[str] = [""] * n
-    maps: list[tuple[Decision, CapabilityMap]] = [
-        (d, solver.evaluator.evaluate(d.base, d.range_start, d.range_stop)) for d in decisions
-    ]
     for cell in np.nonzero(~covered)[0].tolist():
         best: tuple[float, int, str] | None = None
-        for d, cmap in maps:
-            if not (cmap.cells_start <= cell < cmap.cells_stop):
+        for d in decisions:
+            status_row = d.outcome.cell_status
+            if not (d.range_start <= cell < d.range_start + len(status_row)):
                 continue
             inside = d.segment_start <= cell <= d.segment_end
             dist = (
@@ -85,7 +85,7 @@ def gaps_of(solver: StageSolver, decisions: list[Decision], stages: list[Stage])
                 if inside
                 else float(min(abs(cell - d.segment_start), abs(cell - d.segment_end)))
             )
-            status = NodeStatus(int(cmap.cell_status[cell - cmap.cells_start]))
+            status = NodeStatus(int(status_row[cell - d.range_start]))
             if status == NodeStatus.FREE:
                 status = NodeStatus.BRANCH_BREAK
             label = f"from the base at ({d.base.x:.2f}, {d.base.y:.2f}) m"

@@ -156,9 +156,7 @@ def plan_dp(
                     o.n_evals for (s_k, _), o in zip(pairs, outcomes, strict=True) if s_k == s
                 ),
             )
-            decision = Decision(
-                out.base, v, job.start_cell, job.end_cell, job.range_start, job.range_stop
-            )
+            decision = Decision(out, job.start_cell, job.end_cell, job.range_start)
             rows.append(_Row(entry, decision, v.output_state if progressed else s))
         table.append(rows)
         best_reach = max(r.entry.output_state for r in rows)

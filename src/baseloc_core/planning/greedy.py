@@ -47,9 +47,7 @@ def plan_greedy(
         (out,) = run_jobs([job])
         n_evals += out.n_evals
         v = out.value
-        decisions.append(
-            Decision(out.base, v, job.start_cell, job.end_cell, job.range_start, job.range_stop)
-        )
+        decisions.append(Decision(out, job.start_cell, job.end_cell, job.range_start))
         progressed = v.first_cell >= 0 and v.output_state > a_t + tol
         a_t = v.output_state if progressed else s_t
         say(f"stage {stage}: reached {a_t:.2f} of {length:.2f} m")

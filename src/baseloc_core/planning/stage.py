@@ -16,10 +16,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
-from baseloc_core.capability import CapabilityEvaluator, SegmentValue
+from baseloc_core.capability import CapabilityEvaluator, SegmentValue, unwrap_path
 from baseloc_core.interfaces import StageOptimizer
-from baseloc_core.types import BasePose, CapabilityMap, FloatArray, TaskPath
+from baseloc_core.types import BasePose, CapabilityMap, FloatArray, IntArray, TaskPath
 
 
 @dataclass(frozen=True)
@@ -83,12 +84,33 @@ class StageJob:
 
 @dataclass(frozen=True)
 class StageOutcome:
-    """What a stage problem found: the decision d*, its cost terms, the effort."""
+    """What a stage problem found, self-contained (the map it came from is not kept).
+
+    Attributes
+    ----------
+    base:
+        The decision d*.
+    value:
+        Its cost terms.
+    n_evals:
+        Cost evaluations spent.
+    status:
+        How the optimizer stopped.
+    nodes:
+        ``(c,)`` IK solution index per cell of the chosen chain (empty if none).
+    joint_path:
+        ``(c, dof)`` joint vectors along the chain, radians, unwrapped.
+    cell_status:
+        ``(range_stop - range_start,)`` ``NodeStatus`` of every evaluated cell at ``base``.
+    """
 
     base: BasePose
     value: SegmentValue
     n_evals: int
     status: str
+    nodes: IntArray
+    joint_path: FloatArray
+    cell_status: NDArray[np.int8]
 
 
 class StageSolver:
@@ -197,6 +219,7 @@ class StageSolver:
     def screen(self, a: int, s: int) -> list[tuple[BasePose, CapabilityMap]]:
         """Evaluate the candidate bases of a stage over the cells ``a..`` beyond ``s``."""
         start, stop = self.eval_range(a, s)
+        self.evaluator.forget()
         return [(b, self.evaluator.evaluate(b, start, stop)) for b in self.candidates(a, s)]
 
     def job(
@@ -233,13 +256,21 @@ class StageSolver:
         return f
 
     def solve(self, job: StageJob) -> StageOutcome:
-        """Run the stage optimizer on a stage problem."""
+        """Run the stage optimizer on a stage problem (a pure function of ``job``)."""
+        self.evaluator.forget()
         res = self.optimizer.maximize(
             self.objective(job), job.bounds, list(job.x0), self.settings.budget, job.seed
         )
         base = self.base_of(res.x)
         cmap = self.evaluator.evaluate(base, job.range_start, job.range_stop)
-        value = self.evaluator.segment_value(
-            cmap, job.start_cell, job.end_cell, *self._weights
+        value = self.evaluator.segment_value(cmap, job.start_cell, job.end_cell, *self._weights)
+        nodes = np.zeros(0, dtype=np.int64)
+        q = np.zeros((0, self.evaluator.dof))
+        if value.first_cell >= 0:
+            off = cmap.cells_start
+            nodes = cmap.follow(value.first_cell - off, value.node, value.last_cell - off)
+            rel = np.arange(value.first_cell, value.last_cell + 1) - off
+            q = unwrap_path(cmap.q[rel, nodes], self.evaluator.wraps)
+        return StageOutcome(
+            base, value, res.n_evals, res.status.value, nodes, q, cmap.cell_status.copy()
         )
-        return StageOutcome(base, value, res.n_evals, res.status.value)
