@@ -118,29 +118,29 @@ def _to_frame(p: Vec, centre: Vec, rot: Sequence[Vec]) -> tuple[float, float, fl
     return (x, y, z)
 
 
-def box_edges(
-    centre: Vec, rot: Sequence[Vec], half: Vec
-) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+Point = tuple[float, float, float]
+
+
+def _from_frame(local: Vec, centre: Vec, rot: Sequence[Vec]) -> Point:
+    """World coordinates of ``local`` given in a frame at ``centre`` with axes ``rot``."""
+    x, y, z = (centre[i] + sum(rot[i][j] * local[j] for j in range(3)) for i in range(3))
+    return (x, y, z)
+
+
+def box_edges(centre: Vec, rot: Sequence[Vec], half: Vec) -> list[tuple[Point, Point]]:
     """The 12 edges of an oriented box as pairs of end points (world frame), metres."""
+    corners = [
+        (sx * half[0], sy * half[1], sz * half[2])
+        for sx in (-1.0, 1.0)
+        for sy in (-1.0, 1.0)
+        for sz in (-1.0, 1.0)
+    ]
     edges = []
-    for axis in range(3):
-        others = [k for k in range(3) if k != axis]
-        for s1 in (-1.0, 1.0):
-            for s2 in (-1.0, 1.0):
-                ends = []
-                for s0 in (-1.0, 1.0):
-                    local = [0.0, 0.0, 0.0]
-                    local[axis] = s0 * half[axis]
-                    local[others[0]] = s1 * half[others[0]]
-                    local[others[1]] = s2 * half[others[1]]
-                    ends.append(
-                        tuple(
-                            centre[i] + sum(rot[i][j] * local[j] for j in range(3))
-                            for i in range(3)
-                        )
-                    )
-                edges.append((ends[0], ends[1]))
-    return edges  # type: ignore[return-value]
+    for i, p in enumerate(corners):
+        for q in corners[i + 1 :]:
+            if sum(p[k] != q[k] for k in range(3)) == 1:
+                edges.append((_from_frame(p, centre, rot), _from_frame(q, centre, rot)))
+    return edges
 
 
 def boxes_overlap(
@@ -165,3 +165,28 @@ def boxes_overlap(
         if segment_hits_box(_to_frame(e0, centre_a, rot_a), _to_frame(e1, centre_a, rot_a), half_a):
             return True
     return False
+
+
+def boxes_distance(
+    centre_a: Vec,
+    rot_a: Sequence[Vec],
+    half_a: Vec,
+    centre_b: Vec,
+    rot_b: Sequence[Vec],
+    half_b: Vec,
+) -> float:
+    """Distance between two solid oriented boxes (world frame), metres.
+
+    The closest points of two convex polyhedra can be chosen with one of them on an edge
+    (a vertex lies on edges too), so the distance is the least distance from an edge of
+    either box to the other box.
+    """
+    best = math.inf
+    for (c1, r1, h1), (c2, r2, h2) in (
+        ((centre_a, rot_a, half_a), (centre_b, rot_b, half_b)),
+        ((centre_b, rot_b, half_b), (centre_a, rot_a, half_a)),
+    ):
+        for e0, e1 in box_edges(c1, r1, h1):
+            d = segment_box_distance(_to_frame(e0, c2, r2), _to_frame(e1, c2, r2), h2)
+            best = min(best, d)
+    return best
