@@ -34,14 +34,24 @@ def _world(seed: int, n_obstacles: int = 6):  # type: ignore[no-untyped-def]
         c = rng.uniform([-4, -4, 0.5], [4, 4, 2.0])
         kind = i % 3
         if kind == 0:
-            obstacles.append(BoxObstacle(name=f"b{i}", center=tuple(c), size=tuple(
-                rng.uniform(0.3, 1.5, 3)), rpy=(0.0, 0.0, float(rng.uniform(-1, 1)))))
+            obstacles.append(
+                BoxObstacle(
+                    name=f"b{i}",
+                    center=tuple(c),
+                    size=tuple(rng.uniform(0.3, 1.5, 3)),
+                    rpy=(0.0, 0.0, float(rng.uniform(-1, 1))),
+                )
+            )
         elif kind == 1:
-            obstacles.append(CylinderObstacle(name=f"c{i}", center=tuple(c),
-                                              radius=float(rng.uniform(0.2, 0.6)), length=2.0))
+            obstacles.append(
+                CylinderObstacle(
+                    name=f"c{i}", center=tuple(c), radius=float(rng.uniform(0.2, 0.6)), length=2.0
+                )
+            )
         else:
-            obstacles.append(SphereObstacle(name=f"s{i}", center=tuple(c),
-                                            radius=float(rng.uniform(0.2, 0.6))))
+            obstacles.append(
+                SphereObstacle(name=f"s{i}", center=tuple(c), radius=float(rng.uniform(0.2, 0.6)))
+            )
     env = Environment(obstacles=obstacles, floor_collision=True)
     collision = load_plugin("baseloc.collision_backends", "primitives", {})
     collision.prepare(robot, Footprint(), env)
@@ -94,7 +104,7 @@ def test_maps_mix_every_status() -> None:
 
 
 def test_chains_follow_edges_and_best_run_is_largest() -> None:
-    robot, collision, cells, rng = _world(3)
+    robot, collision, cells, _rng = _world(3)
     ev = CapabilityEvaluator(robot, collision, cells, ContinuityRule())
     m = ev.evaluate(BasePose(0.5, 0.2, 0.0))
     # brute force over every chain start
@@ -134,7 +144,7 @@ def test_base_outside_floor_region_is_infeasible() -> None:
 
 
 def test_segment_value_semantics() -> None:
-    robot, collision, cells, rng = _world(4, n_obstacles=0)
+    robot, collision, cells, _rng = _world(4, n_obstacles=0)
     ev = CapabilityEvaluator(robot, collision, cells, ContinuityRule())
     m = ev.evaluate(BasePose(*cells.points[len(cells) // 2, :2], 0.0))
     run = m.best_run()

@@ -17,7 +17,11 @@ BASELOC = [sys.executable, "-m", "baseloc_core.cli"]
 
 def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [*BASELOC, *args], capture_output=True, text=True, cwd=cwd, env={**os.environ},
+        [*BASELOC, *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env={**os.environ},
         timeout=600,
     )
 
@@ -34,8 +38,9 @@ def test_version() -> None:
     assert proc.returncode == 0 and proc.stdout.startswith("baseloc 0.")
 
 
-@pytest.mark.parametrize("command", ["", "run", "validate", "schema", "plugins", "ik",
-                                     "export-urdf"])
+@pytest.mark.parametrize(
+    "command", ["", "run", "validate", "schema", "plugins", "ik", "export-urdf"]
+)
 def test_help_documents_exit_codes(command: str) -> None:
     proc = run(*([command] if command else []), "--help")
     assert proc.returncode == 0
@@ -56,7 +61,9 @@ def test_validate_bad_files(tmp_path: Path) -> None:
         f"{bad}: invalid scenario: planner.n_states: Input should be greater than or equal to 1",
     )
     typo = tmp_path / "typo.yaml"
-    typo.write_text("name: x\ntask: {polyline: [[0, 0, 1], [1, 0, 1]]}\nrobot: {plugin: analytic3r}\n")
+    typo.write_text(
+        "name: x\ntask: {polyline: [[0, 0, 1], [1, 0, 1]]}\nrobot: {plugin: analytic3r}\n"
+    )
     assert_clean_error(run("validate", str(typo)), "Did you mean 'analytic_3r'?")
     assert_clean_error(run("validate", str(tmp_path / "absent.yaml")), "does not exist")
 
@@ -107,7 +114,9 @@ def test_failed_run_leaves_previous_results_alone(tmp_path: Path) -> None:
     out.mkdir()
     (out / "plan.json").write_text('{"old": true}')
     bad = tmp_path / "bad.yaml"
-    bad.write_text("name: x\ntask: {polyline: [[0, 0, 1], [1, 0, 1]]}\nencoder: {params: {cell_size_m: -1}}\n")
+    bad.write_text(
+        "name: x\ntask: {polyline: [[0, 0, 1], [1, 0, 1]]}\nencoder: {params: {cell_size_m: -1}}\n"
+    )
     assert_clean_error(run("run", str(bad), "--out", str(out)), "encoder.params.cell_size_m")
     assert (out / "plan.json").read_text() == '{"old": true}'
 

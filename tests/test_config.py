@@ -49,7 +49,10 @@ def test_toml(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("mutate", "expected"),
     [
-        (lambda d: d.update(robots=1), r"robots: unknown field; allowed fields here: version, name"),
+        (
+            lambda d: d.update(robots=1),
+            r"robots: unknown field; allowed fields here: version, name",
+        ),
         (
             lambda d: d["planner"].update(n_state=3),
             r"planner.n_state: unknown field; allowed fields here: kind, first_states_m",
@@ -158,7 +161,7 @@ def test_every_numeric_field_states_its_unit() -> None:
             props = node.get("properties", {})
             for key, sub in props.items():
                 kinds = {sub.get("type")} | {a.get("type") for a in sub.get("anyOf", [])}
-                if kinds & {"number", "integer"} or "items" in sub and "prefixItems" in str(sub):
+                if kinds & {"number", "integer"} or ("items" in sub and "prefixItems" in str(sub)):
                     desc = sub.get("description", "")
                     if not any(u in desc.lower() for u in units) and key not in ("version",):
                         missing.append(f"{where}.{key}")

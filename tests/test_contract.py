@@ -33,7 +33,9 @@ def test_check_plugin_without_pytest() -> None:
 
 def test_check_plugin_reports_failures() -> None:
     # a grid too coarse to find the bowl's maximum: the kit must say which check failed
-    grid = plugin_class("baseloc.stage_optimizers", "grid")({"points_per_axis": 2, "refinements": 0})
+    grid = plugin_class("baseloc.stage_optimizers", "grid")(
+        {"points_per_axis": 2, "refinements": 0}
+    )
     try:
         check_plugin(grid)
     except ContractError as err:

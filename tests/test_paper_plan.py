@@ -192,8 +192,10 @@ def test_obstacles_matter(paper: tuple[Run, Plan], paper_free: tuple[Run, Plan])
 
 
 def test_same_seed_same_plan(paper: tuple[Run, Plan]) -> None:
-    run, plan = paper
+    _run, plan = paper
     again = Run.build(load_builtin()).plan()
     assert [s.base for s in again.stages] == [s.base for s in plan.stages]
-    assert all(np.array_equal(a.joint_path, b.joint_path)
-               for a, b in zip(again.stages, plan.stages, strict=True))
+    assert all(
+        np.array_equal(a.joint_path, b.joint_path)
+        for a, b in zip(again.stages, plan.stages, strict=True)
+    )

@@ -22,8 +22,11 @@ def _scenario(**overrides: Any) -> dict[str, Any]:
         "name": "line",
         "robot": {
             "plugin": "analytic_3r",
-            "params": {"preset": "wenger_orthogonal", "link_radius_m": 0.1,
-                       "mount": {"xyz_m": [0, 0, 1.2]}},
+            "params": {
+                "preset": "wenger_orthogonal",
+                "link_radius_m": 0.1,
+                "mount": {"xyz_m": [0, 0, 1.2]},
+            },
         },
         "environment": {"obstacles": []},
         "task": {"polyline": [[0, 0, 1.2], [12, 0, 1.2]]},
@@ -41,7 +44,7 @@ def _plan(doc: dict[str, Any]) -> tuple[Run, Plan]:
 
 
 def test_dp_table_backpointers_give_the_plan() -> None:
-    run, plan = _plan(_scenario())
+    _run, plan = _plan(_scenario())
     assert plan.complete
     table = plan.dp_table
     by_stage: dict[int, list[Any]] = {}
@@ -110,9 +113,19 @@ def test_incomplete_run_exits_3_and_writes_the_plan(tmp_path: Path) -> None:
     path = tmp_path / "wall.yaml"
     path.write_text(yaml.safe_dump(doc))
     proc = subprocess.run(
-        [sys.executable, "-m", "baseloc_core.cli", "run", str(path), "--out",
-         str(tmp_path / "out"), "--no-figures"],
-        capture_output=True, text=True, check=False,
+        [
+            sys.executable,
+            "-m",
+            "baseloc_core.cli",
+            "run",
+            str(path),
+            "--out",
+            str(tmp_path / "out"),
+            "--no-figures",
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
     )
     assert proc.returncode == 3, proc.stderr
     assert "INCOMPLETE" in proc.stdout and "collision" in proc.stdout
@@ -129,18 +142,23 @@ def test_yaw_search() -> None:
     assert len({round(s.base.yaw, 6) for s in plan.stages}) >= 1
 
 
-@pytest.mark.parametrize("executor", [
-    {"plugin": "process", "params": {"max_workers": 2}},
-    {"plugin": "dask", "params": {"n_workers": 2}},
-])
+@pytest.mark.parametrize(
+    "executor",
+    [
+        {"plugin": "process", "params": {"max_workers": 2}},
+        {"plugin": "dask", "params": {"n_workers": 2}},
+    ],
+)
 def test_parallel_executors_give_the_serial_plan(executor: dict[str, Any]) -> None:
     _, serial = _plan(_scenario())
     doc = _scenario()
     doc["planner"]["executor"] = executor
     _, parallel = _plan(doc)
     assert [s.base for s in parallel.stages] == [s.base for s in serial.stages]
-    assert all(np.array_equal(a.joint_path, b.joint_path)
-               for a, b in zip(parallel.stages, serial.stages, strict=True))
+    assert all(
+        np.array_equal(a.joint_path, b.joint_path)
+        for a, b in zip(parallel.stages, serial.stages, strict=True)
+    )
 
 
 def test_paper_scenario_dp_table_has_four_states_per_stage() -> None:

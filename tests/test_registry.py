@@ -68,7 +68,11 @@ def test_unknown_group() -> None:
 
 
 def test_bad_params_are_config_errors() -> None:
-    with pytest.raises(ConfigError, match=r"Invalid params for plugin .nelder_mead. of group .baseloc.stage_optimizers.: params.n_starts: Input should be greater than or equal to 1 \(given: 0\)."):
+    with pytest.raises(
+        ConfigError,
+        match=r"Invalid params for plugin 'nelder_mead' of group 'baseloc.stage_optimizers': "
+        r"params.n_starts: Input should be greater than or equal to 1 \(given: 0\).",
+    ):
         load_plugin("baseloc.stage_optimizers", "nelder_mead", {"n_starts": 0})
 
 
@@ -140,7 +144,10 @@ def test_cli_plugins_lists_broken(testplugins_dir: Path) -> None:
     env = {"PYTHONPATH": str(testplugins_dir), "PATH": ""}
     out = subprocess.run(
         [sys.executable, "-m", "baseloc_core.cli", "plugins"],
-        capture_output=True, text=True, env=env, check=True,
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
     ).stdout
     for group in GROUPS:
         assert group in out

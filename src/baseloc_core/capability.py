@@ -93,10 +93,18 @@ def wraps_full_turn(lower: FloatArray, upper: FloatArray) -> np.ndarray:
 
 
 def joint_step(qa: FloatArray, qb: FloatArray, wraps: np.ndarray) -> FloatArray:
-    """Largest absolute joint difference between ``qa`` and ``qb`` (broadcast), radians."""
+    """Largest absolute joint difference between ``qa`` and ``qb`` (broadcast over leading
+    axes, joints last), radians; joints flagged in ``wraps`` are compared modulo 2 pi."""
     d = qb - qa
-    d = np.where(wraps, (d + math.pi) % TWO_PI - math.pi, d)
-    return np.asarray(np.max(np.abs(d), axis=-1))
+    if wraps.all():  # d - 2 pi round(d / 2 pi) lies in [-pi, pi]; rint is cheaper than mod
+        d -= np.rint(d * (1.0 / TWO_PI)) * TWO_PI
+    elif wraps.any():
+        d[..., wraps] -= np.rint(d[..., wraps] * (1.0 / TWO_PI)) * TWO_PI
+    np.abs(d, out=d)
+    out = d[..., 0].copy()
+    for j in range(1, d.shape[-1]):
+        np.maximum(out, d[..., j], out=out)
+    return out
 
 
 def unwrap_path(q: FloatArray, wraps: np.ndarray) -> FloatArray:

@@ -7,7 +7,6 @@ from typing import ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from scipy.optimize import differential_evolution
 
 from baseloc_core.interfaces import Objective, OptimizerTags, StageOptimizer
 from baseloc_core.types import FloatArray, OptimizationResult, OptimizationStatus
@@ -47,6 +46,8 @@ class DifferentialEvolution(StageOptimizer):
         budget: int,
         seed: int,
     ) -> OptimizationResult:
+        from scipy.optimize import differential_evolution  # heavy: imported on first use
+
         f = BudgetedObjective(objective, bounds, budget)
         p = self.params
         dim = f.lower.size

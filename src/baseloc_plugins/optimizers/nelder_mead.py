@@ -7,22 +7,27 @@ from typing import ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from scipy.optimize import minimize
 
 from baseloc_core.interfaces import Objective, OptimizerTags, StageOptimizer
 from baseloc_core.types import FloatArray, OptimizationResult, OptimizationStatus
 from baseloc_plugins.optimizers._budget import BudgetedObjective, BudgetExhaustedError
 
-_INFEASIBLE = 1e30  # what the simplex sees for -inf: it contracts away from such points
+# Standard coefficients (Nelder & Mead 1965; Lagarias, Reeds, Wright & Wright 1998, SIAM J.
+# Optim. 9(1)): reflection, expansion, contraction, shrink.
+_RHO, _CHI, _GAMMA, _SIGMA = 1.0, 2.0, 0.5, 0.5
 
 
 class NelderMead(StageOptimizer):
     """Nelder & Mead (1965) simplex search, as the paper uses for eq. (2).
 
-    Runs scipy's bounded Nelder-Mead from each starting point in turn (best first) until
-    the evaluation budget is spent or ``n_starts`` searches have converged. The initial
-    simplex around a start point ``x0`` is ``x0`` plus ``initial_step`` along each axis,
-    flipped inwards when it would leave the bounds.
+    Maximises by minimising the negated objective. Points are clipped to the bounds
+    before every evaluation (so the simplex may flatten against a bound). Runs one search
+    from each starting point in turn (best first) until the evaluation budget is spent or
+    ``n_starts`` searches have converged. The initial simplex around a start ``x0`` is
+    ``x0`` plus ``initial_step`` along each axis, flipped inwards at an upper bound. A
+    search converges when the simplex is smaller than ``xatol`` on every axis and its
+    values spread less than ``fatol`` (the test of Lagarias et al. 1998). Infeasible
+    points (``-inf``) rank below every feasible one.
     """
 
     name: ClassVar[str] = "nelder_mead"
@@ -63,43 +68,66 @@ class NelderMead(StageOptimizer):
         seed: int,
     ) -> OptimizationResult:
         f = BudgetedObjective(objective, bounds, budget)
-        p = self.params
         status = OptimizationStatus.CONVERGED
-
-        def neg(x: FloatArray) -> float:
-            v = f(x)
-            return -v if np.isfinite(v) else _INFEASIBLE
-
-        for start in list(x0)[: p.n_starts]:
-            if f.remaining <= 0:
-                status = OptimizationStatus.BUDGET_EXHAUSTED
-                break
-            x_start = f.clip(start)
-            simplex = [x_start]
-            for axis in range(x_start.size):
-                v = x_start.copy()
-                step = p.initial_step
-                if v[axis] + step > f.upper[axis]:
-                    step = -step
-                v[axis] = v[axis] + step
-                simplex.append(f.clip(v))
-            try:
-                res = minimize(
-                    neg,
-                    x_start,
-                    method="Nelder-Mead",
-                    bounds=np.column_stack([f.lower, f.upper]),
-                    options={
-                        "initial_simplex": np.array(simplex),
-                        "xatol": p.xatol,
-                        "fatol": p.fatol,
-                        "maxfev": max(f.remaining, 1),
-                        "adaptive": False,
-                    },
-                )
-                if not res.success:
+        try:
+            for start in list(x0)[: self.params.n_starts]:
+                if not self._search(f, f.clip(start)):
                     status = OptimizationStatus.BUDGET_EXHAUSTED
-            except BudgetExhaustedError:
-                status = OptimizationStatus.BUDGET_EXHAUSTED
-                break
+        except BudgetExhaustedError:
+            status = OptimizationStatus.BUDGET_EXHAUSTED
         return f.result(status)
+
+    def _search(self, f: BudgetedObjective, start: FloatArray) -> bool:
+        """One simplex search; True when it converged (raises when the budget ends)."""
+        p = self.params
+
+        def cost(x: FloatArray) -> float:
+            v = f(x)
+            return -v if np.isfinite(v) else np.inf
+
+        n = start.size
+        simplex = [start]
+        for axis in range(n):
+            v = start.copy()
+            v[axis] += (
+                p.initial_step if v[axis] + p.initial_step <= f.upper[axis] else (-p.initial_step)
+            )
+            simplex.append(f.clip(v))
+        pts = np.array(simplex)
+        vals = np.array([cost(x) for x in pts])
+        while True:
+            order = np.argsort(vals, kind="stable")
+            pts, vals = pts[order], vals[order]
+            size = np.max(np.abs(pts[1:] - pts[0]))
+            spread = np.max(np.abs(vals[1:] - vals[0])) if np.isfinite(vals).all() else np.inf
+            if size <= p.xatol and spread <= p.fatol:
+                return True
+            if size <= 1e-12 * max(1.0, float(np.max(np.abs(pts[0])))):
+                return True  # collapsed onto a point (e.g. flattened against a bound)
+            centroid = pts[:-1].mean(axis=0)
+            worst = pts[-1]
+            xr = f.clip(centroid + _RHO * (centroid - worst))
+            fr = cost(xr)
+            if fr < vals[0]:
+                xe = f.clip(centroid + _RHO * _CHI * (centroid - worst))
+                fe = cost(xe)
+                pts[-1], vals[-1] = (xe, fe) if fe < fr else (xr, fr)
+                continue
+            if fr < vals[-2]:
+                pts[-1], vals[-1] = xr, fr
+                continue
+            if fr < vals[-1]:  # outside contraction
+                xc = f.clip(centroid + _GAMMA * (xr - centroid))
+                fc = cost(xc)
+                if fc <= fr:
+                    pts[-1], vals[-1] = xc, fc
+                    continue
+            else:  # inside contraction
+                xc = f.clip(centroid - _GAMMA * (centroid - worst))
+                fc = cost(xc)
+                if fc < vals[-1]:
+                    pts[-1], vals[-1] = xc, fc
+                    continue
+            for i in range(1, n + 1):  # shrink towards the best vertex
+                pts[i] = f.clip(pts[0] + _SIGMA * (pts[i] - pts[0]))
+                vals[i] = cost(pts[i])

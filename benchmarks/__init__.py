@@ -1,0 +1,1 @@
+"""Benchmark cases and the suite runner (python benchmarks/run.py)."""
