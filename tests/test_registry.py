@@ -155,3 +155,16 @@ def test_cli_plugins_lists_broken(testplugins_dir: Path) -> None:
     assert "No module named 'a_dependency_that_is_not_installed'" in out
     assert "nelder_mead              ok" in out
     assert "failed to load; they cannot be used until fixed." in out
+
+
+def test_analytic_path_imports_no_pinocchio() -> None:
+    """Planning the paper scenario (analytic_3r + primitives) never loads Pinocchio or Coal."""
+    code = (
+        "import sys\n"
+        "from baseloc_core.scenario import Run, load_builtin\n"
+        "plan = Run.build(load_builtin()).plan()\n"
+        "assert plan.complete\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('pinocchio', 'coal'))\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

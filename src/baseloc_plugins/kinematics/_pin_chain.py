@@ -1,0 +1,238 @@
+"""Batched numpy kinematics of a serial chain taken from a Pinocchio model.
+
+Pinocchio places joint ``i`` in the frame of its parent joint by a fixed transform ``M_i``
+and moves it about (revolute, continuous) or along (prismatic) a constant unit axis ``a_i``
+of its own frame. Here every joint frame is turned once by a constant rotation ``Q_i``
+taking ``z`` onto ``a_i`` (``Q_i = I`` when the axis already is ``+z``), so that the chain
+reads like a generalised DH product of constant transforms and unit screws about ``z``::
+
+    A_T_tool(q) = C_1 S(q_1) C_2 S(q_2) ... C_n S(q_n) C_tool
+    C_i = Q_{i-1}^T M_i Q_i,  C_tool = Q_n^T M_tool,  S = Rz (revolute) or Tz (prismatic)
+
+and the z-turned frame ``Z_i = C_1 S(q_1) ... C_i S(q_i)`` relates to Pinocchio's joint
+frame ``oMi`` by ``oMi = Z_i Q_i^T``. Batches of frames are stored column-major with the
+batch last, ``(4, 3, m)`` (x, y, z axes and origin, each ``(3, m)``): a product with a
+constant is then one ``(4, 4) x (4, 3 m)`` matrix product, and a screw about ``z`` mixes
+two contiguous blocks.
+
+The geometric Jacobian of the tool point, in the axes of A (Pinocchio's
+``LOCAL_WORLD_ALIGNED``), has for a revolute joint the column ``[z_i x (p - o_i); z_i]`` and
+for a prismatic one ``[z_i; 0]``, with ``z_i`` and ``o_i`` the axis and origin of ``Z_i``
+(R. M. Murray, Z. Li, S. S. Sastry, "A Mathematical Introduction to Robotic
+Manipulation", 1994, section 3.4).
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from baseloc_core.types import BoolArray, FloatArray
+
+TWO_PI = 2.0 * math.pi
+
+
+class JointKind(enum.Enum):
+    """How a joint of the chain moves."""
+
+    REVOLUTE = "revolute"
+    CONTINUOUS = "continuous"
+    PRISMATIC = "prismatic"
+
+
+def z_onto(axis: FloatArray) -> FloatArray:
+    """A rotation ``(3, 3)`` taking ``e_z`` onto the unit ``axis`` (identity for ``+z``)."""
+    a = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    if a[2] > 1.0 - 1e-15:
+        return np.eye(3)
+    if a[2] < -1.0 + 1e-15:
+        return np.diag([1.0, -1.0, -1.0])
+    # Rodrigues' formula about e_z x a, normalised, by the angle between e_z and a
+    k = np.array([-a[1], a[0], 0.0]) / math.hypot(a[0], a[1])
+    c, s = a[2], math.hypot(a[0], a[1])
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.asarray(np.eye(3) + s * K + (1.0 - c) * (K @ K), dtype=float)
+
+
+@dataclass(frozen=True)
+class SerialChain:
+    """The kinematic chain from the arm base frame A to the tool frame.
+
+    Attributes
+    ----------
+    joint_names:
+        Names of the ``n`` joints, base to tool (the order of ``q``).
+    kinds:
+        How each joint moves.
+    constants:
+        ``(n + 1, 4, 4)``: ``C_1 .. C_n`` and ``C_tool`` (lengths in metres).
+    axis_turns:
+        ``(n, 4, 4)``: ``Q_i`` as transforms; Pinocchio's joint frame ``i`` is ``Z_i Q_i^T``.
+    lower, upper:
+        ``(n,)`` joint limits, radians (metres for prismatic joints); continuous joints get
+        ``[-pi, pi]``.
+    """
+
+    joint_names: tuple[str, ...]
+    kinds: tuple[JointKind, ...]
+    constants: FloatArray
+    axis_turns: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+
+    @property
+    def dof(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def revolute(self) -> BoolArray:
+        """``(n,)`` bool: joints whose value is an angle (compared modulo 2 pi)."""
+        return np.array([k is not JointKind.PRISMATIC for k in self.kinds])
+
+    @property
+    def wraps(self) -> BoolArray:
+        """``(n,)`` bool: angle joints whose range spans a full turn."""
+        return np.asarray(self.revolute & ((self.upper - self.lower) >= TWO_PI - 1e-9))
+
+    def reach_bound(self) -> float:
+        """An upper bound of the tool point's distance from the origin of A, metres.
+
+        Rotations keep lengths, so ``|p| <= sum |t(C_i)| + |t(C_tool)|`` plus the largest
+        travel of every prismatic joint.
+        """
+        total = float(np.sum(np.linalg.norm(self.constants[:, :3, 3], axis=1)))
+        for i, kind in enumerate(self.kinds):
+            if kind is JointKind.PRISMATIC:
+                total += max(abs(float(self.lower[i])), abs(float(self.upper[i])))
+        return total
+
+    def frames(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The z-turned joint frames and the tool frame of a batch of configurations.
+
+        Frames are stored column-major with the batch last, ``(4, 3, m)``: the x, y and z
+        axes and the origin, each a ``(3, m)`` block of vectors in A. Products with a
+        constant are then one ``(4, 4) x (4, 3 m)`` matrix product, and the screw about z
+        mixes two contiguous blocks.
+
+        Parameters
+        ----------
+        q:
+            ``(n, m)`` joint values (joint first, batch last), radians (metres for
+            prismatic joints).
+
+        Returns
+        -------
+        tuple
+            ``Z`` of shape ``(n, 4, 3, m)`` (frame ``Z_i`` in A: its z axis is joint
+            ``i``'s axis, its origin lies on that axis) and the tool frame ``(4, 3, m)``.
+        """
+        out = np.empty((q.shape[0], 4, 3, q.shape[1]))
+        tool = self._walk(q, out)
+        return out, tool
+
+    def screws(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Joint axes ``(3, n, m)``, joint origins ``(3, n, m)`` and the tool frame
+        ``(4, 3, m)``, in A, for ``q`` ``(n, m)``: what the Jacobian needs, in its layout."""
+        axes = np.empty((3, *q.shape))
+        origins = np.empty((3, *q.shape))
+        tool = self._walk(q, None, axes, origins)
+        return axes, origins, tool
+
+    def _walk(
+        self,
+        q: FloatArray,
+        frames: FloatArray | None,
+        axes: FloatArray | None = None,
+        origins: FloatArray | None = None,
+    ) -> FloatArray:
+        n, m = q.shape
+        left = self._left
+        cur, spare = np.empty((4, 3, m)), np.empty((4, 3, m))
+        cur[...] = self.constants[0, :3].T[:, :, None]
+        cos, sin = np.cos(q), np.sin(q)
+        xs, ys = np.empty((3, m)), np.empty((3, m))
+        for i in range(n):
+            if i:
+                np.matmul(left[i], cur.reshape(4, 3 * m), out=spare.reshape(4, 3 * m))
+                cur, spare = spare, cur
+            if self.kinds[i] is JointKind.PRISMATIC:
+                cur[3] += cur[2] * q[i]
+            else:
+                np.multiply(cur[0], sin[i], out=xs)
+                np.multiply(cur[1], sin[i], out=ys)
+                cur[0] *= cos[i]
+                cur[0] += ys
+                cur[1] *= cos[i]
+                cur[1] -= xs
+            if frames is not None:
+                frames[i] = cur
+            if axes is not None and origins is not None:
+                axes[:, i] = cur[2]
+                origins[:, i] = cur[3]
+        return (left[n] @ cur.reshape(4, 3 * m)).reshape(4, 3, m)
+
+    @functools.cached_property
+    def _left(self) -> FloatArray:
+        """``C_i^T``: the right product ``F C`` of a column-major frame is ``C^T F``."""
+        return np.ascontiguousarray(self.constants.transpose(0, 2, 1))
+
+    def forward(self, q: FloatArray) -> FloatArray:
+        """Tool poses ``(m, 4, 4)`` in A for joint vectors ``(m, n)``."""
+        return _homogeneous(self._walk(np.ascontiguousarray(q.T), None))
+
+    def link_frames(self, q: FloatArray) -> FloatArray:
+        """``(m, n + 1, 4, 4)``: A itself, then the z-turned joint frames ``Z_1 .. Z_n``."""
+        z, _ = self.frames(np.ascontiguousarray(q.T))
+        out = np.empty((q.shape[0], self.dof + 1, 4, 4))
+        out[:, 0] = np.eye(4)
+        out[:, 1:, :3, :] = z.transpose(3, 0, 2, 1)
+        out[:, 1:, 3, :3] = 0.0
+        out[:, 1:, 3, 3] = 1.0
+        return out
+
+    def jacobian(
+        self, axes: FloatArray, origins: FloatArray, tool: FloatArray, pose: bool
+    ) -> FloatArray:
+        """Geometric Jacobian of the tool point in the axes of A.
+
+        Parameters
+        ----------
+        axes, origins, tool:
+            From ``screws``.
+        pose:
+            Include the angular rows.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(d, n, m)`` with ``d = 6`` (linear velocity of the tool point in m/s per unit
+            joint rate, then angular velocity in rad/s) or ``d = 3`` (linear rows only).
+        """
+        arm = tool[3][:, None, :] - origins
+        d = 6 if pose else 3
+        jac = np.empty((d, *axes.shape[1:]))
+        jac[0] = axes[1] * arm[2] - axes[2] * arm[1]
+        jac[1] = axes[2] * arm[0] - axes[0] * arm[2]
+        jac[2] = axes[0] * arm[1] - axes[1] * arm[0]
+        if pose:
+            jac[3:] = axes
+        for i, kind in enumerate(self.kinds):
+            if kind is JointKind.PRISMATIC:
+                jac[:3, i] = axes[:, i]
+                if pose:
+                    jac[3:, i] = 0.0
+        return jac
+
+
+def _homogeneous(frames: FloatArray) -> FloatArray:
+    """``(..., 4, 3, m)`` column-major frames as ``(m, ..., 4, 4)`` homogeneous transforms."""
+    moved = np.moveaxis(frames, -1, 0)  # (m, ..., 4 columns, 3 rows)
+    out = np.empty((*moved.shape[:-2], 4, 4))
+    out[..., :3, :] = np.swapaxes(moved, -1, -2)
+    out[..., 3, :3] = 0.0
+    out[..., 3, 3] = 1.0
+    return out

@@ -1,0 +1,330 @@
+"""``pinocchio``: any serial arm given by URDF, with every IK branch found numerically.
+
+The arm is read with Pinocchio (J. Carpentier et al., "The Pinocchio C++ library", SII
+2019) from a URDF, or by name from the arms shipped by example-robot-data (table in
+``_pin_robots``). Pinocchio is used once, in ``setup()``: the chain from the URDF root to the
+tool frame becomes a product of constant transforms and joint screws evaluated with
+batched numpy (``_pin_chain``), so forward kinematics, Jacobians and Newton iterations run
+over thousands of (target, start) pairs at once.
+
+Frames
+------
+A is the URDF root link's frame. ``forward`` gives the tool frame (``tool_frame``) in A.
+``link_frames`` returns frame 0 = A and frame i = joint i's frame turned so that its z axis
+is the joint axis (equal to the URDF joint frame when the axis is +z, as on the Panda);
+``geometry()`` places every collision shape in those frames.
+
+Inverse kinematics
+------------------
+``_pin_branches`` (multi-start, deduplication modulo 2 pi, continuation along the path)
+on top of ``_pin_newton`` (batched Levenberg-Marquardt with joint limits). In ``pose`` mode
+a 6-joint arm has finitely many solutions (8 for a UR arm): they are returned all, as far
+as the multi-start finds them. Where the chain has more joints than the task has
+dimensions (the Panda in ``pose`` mode, any 6-joint arm in ``position`` mode) the solutions
+form a continuum, and the slots hold a sample of it: multi-start solutions at least
+``sample_spacing_rad`` from each other, and along a path each sample continued from its
+neighbour. Such a sample cannot contain every configuration, so the contract check
+``ik_contains_fk_configuration`` does not apply to redundant arms.
+
+Speed
+-----
+Along ``path_ordered`` targets a full multi-start runs only every ``multistart_every``
+targets, and nowhere when the caller's ``seeds`` already fill every slot: the framework
+passes the solutions found at the previous base, so most evaluations are one batched
+Newton run from them (about 30-35 ms of one core for 1,000 UR5 pose targets, 8
+branches).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import ClassVar, Literal, Self
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from baseloc_core.errors import ConfigError
+from baseloc_core.interfaces import KinematicModel, KinematicTags
+from baseloc_core.params import Mount
+from baseloc_core.types import (
+    FloatArray,
+    IKSolutions,
+    IKTargets,
+    RobotGeometry,
+    UrdfDescription,
+)
+from baseloc_plugins.kinematics import _pin_robots
+from baseloc_plugins.kinematics._pin_branches import BranchSettings, BranchSolver
+from baseloc_plugins.kinematics._pin_chain import SerialChain
+from baseloc_plugins.kinematics._pin_load import LoadedArm, load_arm
+
+_DISTINCT_RAD = 1e-4  # finite solution sets: closer solutions are one (radians, max joint)
+
+
+class PinocchioModel(KinematicModel):
+    """A serial arm from URDF (or an example-robot-data arm by name), numerical IK branches.
+
+    ``solve_ik`` returns up to ``max_solutions`` solutions per target, each verified by
+    forward kinematics (tool position within 1e-9 m, orientation within 1e-9 rad in
+    ``pose`` mode), within the joint limits and distinct modulo 2 pi. It accepts seeds
+    (e.g. the solutions at a neighbouring base) and, on ``path_ordered`` targets, follows
+    every branch from target to target, keeping its slot where it can.
+    """
+
+    name: ClassVar[str] = "pinocchio"
+
+    class Params(BaseModel):
+        """Parameters of ``pinocchio``: give ``robot`` or ``urdf``."""
+
+        model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+        robot: str | None = Field(
+            None,
+            description="Name of an arm shipped by example-robot-data (ur3, ur5, ur10, "
+            "panda, kinova, xarm7, z1, so100, so101, ...; see baseloc_plugins.kinematics."
+            "_pin_robots). Incompatible with 'urdf'.",
+        )
+        urdf: Path | None = Field(
+            None, description="URDF file of the arm (relative to the scenario folder)."
+        )
+        srdf: Path | None = Field(
+            None,
+            description="SRDF file whose disable_collisions entries filter the "
+            "self-collision pairs (only with 'urdf').",
+        )
+        package_dirs: tuple[Path, ...] = Field(
+            (),
+            description="Folders where package:// and relative mesh names of the URDF are "
+            "looked up (only with 'urdf'; the URDF's folder is searched last).",
+        )
+        tool_frame: str | None = Field(
+            None,
+            description="URDF link (or joint) of the tool point; default: the robot's "
+            "tool frame (required with 'urdf').",
+        )
+        mount: Mount = Field(
+            default_factory=Mount,
+            description="Placement of the arm base (URDF root) on the mobile base; "
+            "default 1 m above the floor, no rotation.",
+        )
+        task: Literal["position", "pose"] = Field(
+            description="'position': targets are tool points; 'pose': tool points and "
+            "orientations (fixed in the world frame, or one per path point)."
+        )
+        max_solutions: int = Field(
+            8, ge=1, le=64, description="k: solution slots per target (a count)."
+        )
+        n_starts: int = Field(
+            32,
+            ge=1,
+            description="Start configurations of a multi-start (a count; a Halton set "
+            "within the joint limits).",
+        )
+        multistart_every: int = Field(
+            16,
+            ge=1,
+            description="On path-ordered targets, a full multi-start every this many "
+            "targets (a count); 1 multi-starts every target.",
+        )
+        sample_spacing_rad: float = Field(
+            0.5,
+            gt=0.0,
+            description="Redundant chains only: least distance between two returned "
+            "solutions of one target (largest joint difference, radians).",
+        )
+
+        @model_validator(mode="after")
+        def _one_source(self) -> Self:
+            if (self.robot is None) == (self.urdf is None):
+                raise ValueError("give exactly one of 'robot' and 'urdf'")
+            if self.robot is not None and (self.srdf is not None or self.package_dirs):
+                raise ValueError("'srdf' and 'package_dirs' go with 'urdf', not 'robot'")
+            if self.urdf is not None and self.tool_frame is None:
+                raise ValueError("'tool_frame' is required with 'urdf'")
+            return self
+
+    @classmethod
+    def example_params(cls) -> dict[str, object]:
+        return {"robot": "ur5", "task": "pose"}
+
+    # ------------------------------------------------------------------------ set-up
+
+    @property
+    def _p(self) -> PinocchioModel.Params:
+        assert isinstance(self.params, PinocchioModel.Params)
+        return self.params
+
+    def setup(self) -> None:
+        """Load the URDF, build the chain and the branch solver (idempotent)."""
+        if self._is_setup:
+            return
+        p = self._p
+        if p.robot is not None:
+            entry = _pin_robots.lookup(p.robot)
+            share = _pin_robots.share_folder()
+            robots = share / "example-robot-data" / "robots"
+            arm = load_arm(
+                robots / entry.urdf,
+                None if entry.srdf is None else robots / entry.srdf,
+                (share,),
+                p.tool_frame or entry.tool_frame,
+            )
+        else:
+            assert p.urdf is not None and p.tool_frame is not None
+            arm = load_arm(p.urdf, p.srdf, p.package_dirs, p.tool_frame)
+        self._arm: LoadedArm = arm
+        chain = arm.chain
+        task_dim = 6 if p.task == "pose" else 3
+        redundant = chain.dof > task_dim
+        self._solver = BranchSolver(
+            chain,
+            pose=p.task == "pose",
+            settings=BranchSettings(
+                max_solutions=p.max_solutions,
+                n_starts=p.n_starts,
+                multistart_every=p.multistart_every,
+                distinct_rad=_DISTINCT_RAD,
+                spacing_rad=p.sample_spacing_rad if redundant else None,
+            ),
+        )
+        self._reach = chain.reach_bound()
+        self._is_setup = True
+
+    def _ready(self) -> SerialChain:
+        self.setup()
+        return self._arm.chain
+
+    # -------------------------------------------------------------------- properties
+
+    def tags(self) -> KinematicTags:
+        """Capability flags; ``singularity_sign`` needs the arm's joint count, so this sets
+        the model up when it is not yet."""
+        self.setup()
+        square = self._arm.chain.dof == (6 if self._p.task == "pose" else 3)
+        return KinematicTags(
+            supports_orientation=True,
+            exact_ik=False,
+            accepts_seeds=True,
+            singularity_sign=square,
+            exports_urdf=True,
+        )
+
+    @property
+    def dof(self) -> int:
+        return self._ready().dof
+
+    @property
+    def joint_limits(self) -> tuple[FloatArray, FloatArray]:
+        """``(lower, upper)`` from the URDF, radians (metres for prismatic joints);
+        continuous joints get ``[-pi, pi]`` (compared modulo 2 pi)."""
+        chain = self._ready()
+        return np.array(chain.lower), np.array(chain.upper)
+
+    @property
+    def max_solutions(self) -> int:
+        return self._p.max_solutions
+
+    @property
+    def reach_m(self) -> float:
+        """Sum of the link offsets along the chain (an upper bound of the tool distance
+        from the origin of A), metres."""
+        self._ready()
+        return self._reach
+
+    @property
+    def mount(self) -> FloatArray:
+        return self._p.mount.transform()
+
+    @property
+    def task_mode(self) -> Literal["position", "pose"]:
+        return self._p.task
+
+    @property
+    def locked_joints(self) -> tuple[str, ...]:
+        """URDF joints off the chain to the tool frame, held at zero (or their nearest
+        limit)."""
+        self._ready()
+        return self._arm.locked_joints
+
+    @property
+    def joint_frame_turns(self) -> FloatArray:
+        """``(dof, 4, 4)`` constant rotations ``Q_i``: the URDF (Pinocchio) frame of joint
+        ``i`` is ``link_frames(q)[:, i + 1] @ Q_i^T``."""
+        return np.array(self._ready().axis_turns)
+
+    # -------------------------------------------------------------------- kinematics
+
+    def forward(self, q: FloatArray) -> FloatArray:
+        """Tool poses ``(m, 4, 4)`` in A for joint vectors ``q`` ``(m, dof)``, radians."""
+        return self._ready().forward(np.asarray(q, dtype=float).reshape(-1, self.dof))
+
+    def link_frames(self, q: FloatArray) -> FloatArray:
+        """``(m, dof + 1, 4, 4)``: A, then the axis-aligned frame of every joint, in A."""
+        return self._ready().link_frames(np.asarray(q, dtype=float).reshape(-1, self.dof))
+
+    def jacobian(self, q: FloatArray) -> FloatArray:
+        """Geometric Jacobians ``(m, d, dof)`` of the tool point in the axes of A.
+
+        Rows: tool point velocity (m/s per rad/s or m/s), then in ``pose`` mode the angular
+        velocity (rad/s); Pinocchio's ``LOCAL_WORLD_ALIGNED`` convention.
+        """
+        chain = self._ready()
+        qt = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1, self.dof).T)
+        jac = chain.jacobian(*chain.screws(qt), self._p.task == "pose")
+        return np.ascontiguousarray(jac.transpose(2, 0, 1))
+
+    def singularity_sign(self, q: FloatArray) -> np.ndarray:
+        """Sign of ``det J`` ``(m,)`` int8, for arms whose task Jacobian is square."""
+        if not self.tags().singularity_sign:
+            raise NotImplementedError(
+                f"{self.name}: the task Jacobian of this arm is not square "
+                f"({self.dof} joints, task '{self._p.task}'), so it has no determinant"
+            )
+        return np.asarray(np.sign(np.linalg.det(self.jacobian(q))), dtype=np.int8)
+
+    def solve_ik(self, targets: IKTargets, seeds: FloatArray | None = None) -> IKSolutions:
+        """Every solution (a sample of them for redundant arms) of targets in frame A.
+
+        Parameters
+        ----------
+        targets:
+            Tool points ``(n, 3)`` in metres (and orientations ``(n, 3, 3)`` in ``pose``
+            mode) in A. ``path_ordered`` targets are solved by continuation.
+        seeds:
+            ``(n, s, dof)`` joint vectors in radians near expected solutions (NaN rows
+            ignored); a solution found from seed column ``j < k`` keeps slot ``j``.
+
+        Returns
+        -------
+        IKSolutions
+            ``q`` ``(n, k, dof)`` (NaN where not valid) and ``valid`` ``(n, k)``.
+        """
+        chain = self._ready()
+        points = np.asarray(targets.points, dtype=float).reshape(-1, 3)
+        rotations = None
+        if self._p.task == "pose":
+            if targets.rotations is None:
+                raise ConfigError(
+                    f"{self.name}: the model is in 'pose' mode but the targets have no "
+                    f"tool orientation; give the task an orientation or use task: position."
+                )
+            rotations = np.asarray(targets.rotations, dtype=float).reshape(-1, 3, 3)
+        if seeds is not None:
+            seeds = np.asarray(seeds, dtype=float).reshape(len(points), -1, chain.dof)
+        q, valid = self._solver.solve(points, rotations, targets.path_ordered, seeds)
+        return IKSolutions(q=q, valid=valid)
+
+    # ---------------------------------------------------------------------- geometry
+
+    def geometry(self) -> RobotGeometry:
+        """Collision shapes of the URDF on the frames of ``link_frames``; self-collision
+        pairs are every pair of shapes on different frames, except links joined by a joint
+        and pairs disabled in the SRDF."""
+        self._ready()
+        return self._arm.geometry
+
+    def urdf(self) -> UrdfDescription:
+        """The URDF and SRDF text, mesh folders, chain joints in ``q`` order and tool
+        frame. Joints of the URDF not in ``joint_names`` are locked (``locked_joints``)."""
+        self._ready()
+        return self._arm.description
