@@ -224,12 +224,17 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
             f"robot '{robot.name}' cannot describe itself as URDF; export-urdf works for "
             f"models such as analytic_3r."
         )
-    urdf = robot.urdf().urdf_xml
+    desc = robot.urdf()
     if args.out:
-        Path(args.out).write_text(urdf, encoding="utf-8")
-        print(f"wrote {args.out}")
+        Path(args.out).write_text(desc.urdf_xml, encoding="utf-8")
+        print(f"wrote {args.out} (tool frame '{desc.tool_frame}')")
     else:
-        print(urdf)
+        print(desc.urdf_xml)
+    if args.srdf:
+        if desc.srdf_xml is None:
+            raise ConfigError(f"robot '{robot.name}' has no SRDF to write; drop --srdf.")
+        Path(args.srdf).write_text(desc.srdf_xml, encoding="utf-8")
+        print(f"wrote {args.srdf}")
     return EXIT_OK
 
 
@@ -306,6 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("file", nargs="?", default=None, help="scenario file; default: built-in")
     p.add_argument("--out", help="URDF file to write (default: standard output)")
+    p.add_argument("--srdf", help="also write the SRDF (self-collision pairs) to this file")
     p.set_defaults(func=cmd_export_urdf)
     return parser
 
