@@ -96,7 +96,7 @@ def _draw_environment(ax: Axes, env: Environment) -> None:
             label_at = np.asarray(ob.position[:2])
         if label_at is not None:
             name = env.obstacle_label(i)
-            text = name if top is None else f"{name}\nz<={top:.1f}"
+            text = name if top is None else f"{name}\nz<={top:.2f}"
             ax.annotate(
                 text,
                 (float(label_at[0]), float(label_at[1])),

@@ -88,12 +88,12 @@ def gaps_of(solver: StageSolver, decisions: list[Decision], stages: list[Stage])
             status = NodeStatus(int(status_row[cell - d.range_start]))
             if status == NodeStatus.FREE:
                 status = NodeStatus.BRANCH_BREAK
-            label = f"from the base at ({d.base.x:.2f}, {d.base.y:.2f}) m"
+            label = f"Seen from the base at ({d.base.x:.2f}, {d.base.y:.2f}) m"
             if best is None or dist < best[0]:
                 best = (dist, int(status), label)
         if best is None:
             reasons[cell] = NodeStatus.OUT_OF_REACH
-            where[cell] = "beyond the reach of every base tried"
+            where[cell] = "Beyond the reach of every base tried"
         else:
             reasons[cell] = best[1]
             where[cell] = best[2]
@@ -112,7 +112,7 @@ def gaps_of(solver: StageSolver, decisions: list[Decision], stages: list[Stage])
                 t_start=float(cells.t_lo[i]),
                 t_end=float(cells.t_hi[j]),
                 reason=reason,
-                detail=f"{_REASON_TEXT[reason]} {where[i]}.",
+                detail=f"{where[i]}: {_REASON_TEXT[reason]}.",
             )
         )
         i = j + 1
