@@ -22,8 +22,11 @@ from baseloc_core.interfaces import KinematicTags
 from baseloc_core.registry import load_plugin
 from baseloc_core.testing import check_plugin
 from baseloc_core.types import IKTargets
+from baseloc_plugins.kinematics import analytic_3r
 from baseloc_plugins.kinematics._analytic_3r_reference import (
     reference_forward,
+    reference_jacobian,
+    reference_link_frames,
     reference_polynomial,
     reference_solve_ik,
 )
@@ -254,6 +257,119 @@ def test_jacobian_determinant_matches_finite_differences() -> None:
     )
     np.testing.assert_allclose(m.jacobian_det(q), np.linalg.det(jac), atol=1e-7)
     np.testing.assert_array_equal(m.singularity_sign(q), np.sign(np.linalg.det(jac)))
+
+
+# ---------------------------------------------------- closed-form paths vs the reference
+
+
+@pytest.mark.parametrize("structure", STRUCTURES)
+@pytest.mark.parametrize("convention", ["standard", "modified"])
+def test_closed_form_kinematics_match_the_reference(convention: str, structure: str) -> None:
+    """forward, link_frames, the IK's tool point and Jacobian, jacobian_det and
+    singularity_sign against the textbook DH products of the reference, to 1e-12."""
+    rng = np.random.default_rng(20 + STRUCTURES.index(structure) + 10 * (convention == "modified"))
+    special = [[math.pi, -math.pi, 0.0], [0.0, math.pi, -math.pi], [7.0, -7.0, 2 * math.pi]]
+    for _ in range(5):
+        m = model(random_params(rng, convention, structure))
+        dh = dh_of(m)
+        q = np.vstack([rng.uniform(-np.pi, np.pi, (40, 3)), special])
+        poses = np.array([reference_forward(dh, qi) for qi in q])
+        np.testing.assert_allclose(m.forward(q), poses, atol=1e-12)
+        frames = m.link_frames(q)
+        assert frames.flags.c_contiguous
+        reference_frames = [reference_link_frames(dh, qi) for qi in q]
+        np.testing.assert_allclose(frames, reference_frames, atol=1e-12)
+        # the IK works in frame B (joint frame 1 at q1 = 0) raised by d1 along axis 1
+        local = reference_link_frames(dh, np.zeros(3))[1]
+        local[:3, 3] += dh.d[0] * local[:3, 2]
+        point, jac = m._local_tool_and_jacobian((q + dh.theta_offset).T)
+        np.testing.assert_allclose(
+            point.T @ local[:3, :3].T + local[:3, 3], poses[:, :3, 3], atol=1e-12
+        )
+        reference_jac = np.array([reference_jacobian(dh, qi) for qi in q])
+        np.testing.assert_allclose(local[:3, :3] @ jac, reference_jac, atol=1e-12)
+        det = np.linalg.det(reference_jac)
+        np.testing.assert_allclose(m.jacobian_det(q), det, atol=1e-12)
+        away = np.abs(det) > 1e-6
+        assert away.sum() > 30
+        np.testing.assert_array_equal(m.singularity_sign(q)[away], np.sign(det[away]))
+
+
+def test_half_angle_cosine_and_sine() -> None:
+    angles = np.concatenate(
+        [
+            np.random.default_rng(21).uniform(-10.0, 10.0, 10000),
+            [0.0, math.pi, -math.pi, math.pi / 2, 3 * math.pi, 1e-300, -1e-300],
+        ]
+    )
+    c, s = analytic_3r._cos_sin(angles)
+    np.testing.assert_allclose(c, np.cos(angles), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(s, np.sin(angles), rtol=0, atol=1e-15)
+
+
+def _quartics(rng: np.random.Generator, kind: str, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Monic quartics ``(4, n)`` (the coefficients after the leading 1) whose roots have the
+    structure ``kind``, and their real roots ``(n, 4)`` (NaN for complex ones). Real roots
+    are at least 0.3 apart, complex ones at least 0.1 off the real axis; close complex
+    pairs are where Ferrari's factorisation is ill-conditioned (the eigenvalue fallback)."""
+    r0, r1, r2, r3 = np.cumsum(rng.uniform(0.3, 1.2, (4, n)), axis=0) - 2.5
+    u, v = np.cumsum(rng.uniform(0.3, 1.2, (2, n)), axis=0)
+    z0, z1 = rng.uniform(-2.0, 2.0, (2, n)) + 1j * rng.uniform(0.1, 2.0, (2, n))
+    roots = {
+        "four real": [r0, r1, r2, r3],
+        "two real and a pair": [r0, r1, z0, z0.conj()],
+        "two pairs": [z0, z0.conj(), z1, z1.conj()],
+        "two close pairs": [z0, z0.conj(), z0 + 1e-3 * z1, (z0 + 1e-3 * z1).conj()],
+        "biquadratic": [u, -u, v, -v],
+        "double and two real": [r0, r0, r1, r2],
+        "two doubles": [r0, r0, r1, r1],
+    }[kind]
+    every = np.stack(np.broadcast_arrays(*roots), axis=1).astype(complex)
+    monic = np.array([np.poly(row).real[1:] for row in every]).T
+    return monic, np.where(every.imag == 0.0, every.real, np.nan)
+
+
+@pytest.mark.parametrize(
+    "kind",
+    [
+        "four real",
+        "two real and a pair",
+        "two pairs",
+        "two close pairs",
+        "biquadratic",
+        "double and two real",
+        "two doubles",
+    ],
+)
+def test_closed_form_quartic_roots(kind: str) -> None:
+    """Ferrari's factorisation (with its eigenvalue fallback) finds every real root and no
+    other; simple roots to 1e-10, double roots (split by rounding) to 1e-6."""
+    monic, expected = _quartics(np.random.default_rng(22), kind, 2000)
+    found = analytic_3r._real_quartic_roots(monic).T
+    tol = 1e-6 if "double" in kind else 1e-10
+    for got, want in zip(found, expected, strict=True):
+        got, want = got[np.isfinite(got)], want[np.isfinite(want)]
+        assert all(np.abs(got - w).min(initial=np.inf) < tol for w in want)
+        assert all(np.abs(want - g).min(initial=np.inf) < tol for g in got)
+
+
+def test_eigenvalue_fallback_gives_the_same_solutions(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every quartic through the companion-matrix eigenvalues: the same IK solutions."""
+    rng = np.random.default_rng(23)
+    arms = [model(random_params(rng, c, "general")) for c in ("standard", "modified") * 3]
+    cases = []
+    for m in arms:
+        points = np.vstack(
+            [
+                m.forward(rng.uniform(-np.pi, np.pi, (100, 3)))[:, :3, 3],
+                rng.uniform(-m.reach_m, m.reach_m, (100, 3)) / 2,
+            ]
+        )
+        cases.append((m, points, solutions(m, points)))
+    monkeypatch.setattr(analytic_3r, "_BACKWARD_TOL", -1.0)
+    for m, points, closed_form in cases:
+        for a, b in zip(closed_form, solutions(m, points), strict=True):
+            assert same_sets(a, b, 1e-9)
 
 
 # ---------------------------------------------------------------------- special cases

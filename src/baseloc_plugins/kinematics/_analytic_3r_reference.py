@@ -1,10 +1,11 @@
 """Plain reference implementation of the ``analytic_3r`` kinematics, for tests.
 
-Deliberately simple and independent of the fast code path: forward kinematics multiplies
-the textbook DH matrices of the user's convention one joint at a time; the inverse
-kinematics loops over targets, builds the polynomial in ``t = tan(theta3 / 2)`` by
-polynomial arithmetic (Craig, "Introduction to Robotics", section 4.6; Pieper 1968), takes
-``numpy.roots``, and back-substitutes both branches where the equations are of degree one.
+Deliberately simple and independent of the fast code path: forward kinematics, the joint
+frames and the geometric Jacobian multiply the textbook DH matrices of the user's
+convention one joint at a time; the inverse kinematics loops over targets, builds the
+polynomial in ``t = tan(theta3 / 2)`` by polynomial arithmetic (Craig, "Introduction to
+Robotics", section 4.6; Pieper 1968), takes ``numpy.roots``, and back-substitutes both
+branches where the equations are of degree one.
 """
 
 from __future__ import annotations
@@ -58,6 +59,29 @@ def reference_forward(dh: DHTable, q: FloatArray) -> FloatArray:
             pose = pose @ _rx(dh.alpha[i]) @ _tx(dh.a[i]) @ _rz(theta) @ _tz(dh.d[i])
     pose[:3, 3] = (pose @ np.array([*dh.tool, 1.0]))[:3]
     return pose
+
+
+def reference_link_frames(dh: DHTable, q: FloatArray) -> FloatArray:
+    """Frames (4, 4, 4) in A: A itself and, for joint i, the textbook chain up to its
+    rotation ``Rz(theta_i)``, turned by ``q_i`` only (the theta offset belongs to the next
+    link). Their z axes are the joint axes; their origins lie on them."""
+    frames, pose = [np.eye(4)], np.eye(4)
+    for i in range(3):
+        if dh.convention == "modified":
+            pose = pose @ _rx(dh.alpha[i]) @ _tx(dh.a[i])
+        frames.append(pose @ _rz(float(q[i])))
+        pose = pose @ _rz(float(q[i]) + dh.theta_offset[i]) @ _tz(dh.d[i])
+        if dh.convention == "standard":
+            pose = pose @ _tx(dh.a[i]) @ _rx(dh.alpha[i])
+    return np.array(frames)
+
+
+def reference_jacobian(dh: DHTable, q: FloatArray) -> FloatArray:
+    """Position Jacobian (3, 3) d(tool point)/dq in A: column i is ``z_i x (p - o_i)`` for
+    the axis ``z_i`` through ``o_i`` of joint i and the tool point p."""
+    frames = reference_link_frames(dh, q)
+    p = reference_forward(dh, q)[:3, 3]
+    return np.column_stack([np.cross(f[:3, 2], p - f[:3, 3]) for f in frames[1:]])
 
 
 def _structure(dh: DHTable) -> tuple[FloatArray, float, float, float, float, FloatArray]:

@@ -6,9 +6,11 @@ Craig, "Introduction to Robotics", 3rd ed., section 4.6, "Pieper's solution when
 intersect"): the squared distance of the tool point from a fixed point of the first axis
 and its height along that axis do not depend on theta1; eliminating theta2 between them
 leaves one equation in theta3, a quartic in ``t = tan(theta3 / 2)``. Every real root gives
-one (theta1, theta2, theta3); the IK is vectorised over targets (batched companion-matrix
-eigenvalues, no Python loop per point). Craig writes the wrist centre of a 6R arm; here the
-same point is the tool point of the 3R arm.
+one (theta1, theta2, theta3). The IK is vectorised over targets, without a Python loop per
+point: all quartics are factored at once in closed form (Ferrari), theta2 and theta1 follow
+by back-substitution, the tool point is checked in closed form, and Newton steps on the
+joints are left to the few candidates that miss (near folds). Craig writes the wrist centre
+of a 6R arm; here the same point is the tool point of the 3R arm.
 
 Frames
 ------
@@ -64,11 +66,39 @@ _HALF_PI = 0.5 * math.pi
 _DH_FIELDS = ("convention", "a", "alpha", "d", "theta_offset", "tool")
 _ZERO_LENGTH_M = 1e-12  # segments shorter than this carry no shape
 _ZERO_REL = 1e-9  # relative size below which a1, sin(alpha1) or a coefficient is zero
-_IMAG_TOL = 1e-5  # |Im t| / (1 + |t|^2) accepted as a real root before polishing
+_IMAG_TOL = 1e-5  # |Im t| / (1 + |t|^2) up to which a root counts as real (split double root)
 _DISTINCT_RAD = 1e-7  # solutions closer than this (every joint, modulo 2 pi) are one
 _LIMIT_TOL_RAD = 1e-12
+_BACKWARD_TOL = 1e-12  # relative backward error of Ferrari's factorisation still accepted
 _NEWTON_STEPS = 2
 _ALUMINIUM_KG_M3 = 2700.0
+
+# Eight sample angles psi of E(theta3), their basis [1, cos, sin, cos 2, sin 2] (8, 5), and
+# the cosines and sines of delta = psi - pi and 2 delta (4, 8), for the shift of the roots.
+_SAMPLES = np.arange(8) * (np.pi / 4)
+_SAMPLE_BASIS = np.stack(
+    [np.ones(8), np.cos(_SAMPLES), np.sin(_SAMPLES), np.cos(2 * _SAMPLES), np.sin(2 * _SAMPLES)],
+    axis=1,
+)
+_SHIFT_TRIG = np.stack(
+    [
+        np.cos(_SAMPLES - np.pi),
+        np.sin(_SAMPLES - np.pi),
+        np.cos(2 * (_SAMPLES - np.pi)),
+        np.sin(2 * (_SAMPLES - np.pi)),
+    ]
+)
+# the pairs (i, j), i < j, of solution slots, in the order in which duplicates are removed
+_PAIRS = (np.array([0, 0, 1, 0, 1, 2]), np.array([1, 2, 2, 3, 3, 3]))
+# for each validity pattern sum(2^slot) of the four slots, the slot order with the valid
+# ones first (stable)
+_SLOT_BITS = np.array([1, 2, 4, 8])
+_VALID_FIRST = np.array(
+    [sorted(range(4), key=lambda slot: not (pattern >> slot) & 1) for pattern in range(16)]
+)
+
+_Vectors = tuple[FloatArray, FloatArray, FloatArray]  # x, y, z components of a batch
+_Columns = tuple[_Vectors, _Vectors, _Vectors]  # of a batch of 3x3 matrices
 
 
 @dataclass(frozen=True)
@@ -114,30 +144,151 @@ def _trans(x: float, y: float, z: float) -> FloatArray:
     return out
 
 
-def _times_rz(frames: FloatArray, angle: FloatArray) -> FloatArray:
-    """``frames @ Rz(angle)`` for batches ``(m, 4, 4)`` and ``(m,)``."""
-    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
-    out = np.array(frames)
-    out[:, :, 0] = frames[:, :, 0] * c + frames[:, :, 1] * s
-    out[:, :, 1] = frames[:, :, 1] * c - frames[:, :, 0] * s
-    return out
+def _cos_sin_of_half_tangent(t: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Cosine and sine of ``2 atan(t)``: ``(1 - t^2, 2 t) / (1 + t^2)``."""
+    two = 2.0 / (1.0 + t * t)
+    return two - 1.0, t * two
 
 
-def _times(frames: FloatArray, constant: FloatArray) -> FloatArray:
-    """``frames @ constant`` for a batch ``(m, 4, 4)``, as one (4 m, 4) x (4, 4) product."""
-    return np.asarray((frames.reshape(-1, 4) @ constant).reshape(frames.shape))
+def _cos_sin(angle: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Cosine and sine of ``angle`` (any shape, radians) from ``t = tan(angle / 2)``, to
+    about 1e-16 (t stays finite in floating point: 1.6e16 at pi). numpy's tangent is
+    vectorised; its cosine and sine loop over libm, several times slower."""
+    return _cos_sin_of_half_tangent(np.tan(0.5 * angle))
 
 
-def _rotate_z(v: FloatArray, c: FloatArray, s: FloatArray) -> FloatArray:
-    """``Rz v`` for vectors ``v`` ``(m, ..., 3)`` and the cosines, sines ``(m,)``."""
-    c, s = c.reshape(-1, *[1] * (v.ndim - 2)), s.reshape(-1, *[1] * (v.ndim - 2))
-    x, y = v[..., 0], v[..., 1]
-    return np.stack([c * x - s * y, s * x + c * y, v[..., 2]], axis=-1)
+def _turn(frames: FloatArray, c: FloatArray, s: FloatArray) -> None:
+    """``frames <- frames Rz`` in place, for frames ``(4, 4, m)`` (the configurations last)
+    and the cosines, sines ``(m,)`` of the angles: only the x and y columns change."""
+    x, y = frames[:3, 0], frames[:3, 1]
+    xs = x * s
+    x *= c
+    x += y * s
+    y *= c
+    y -= xs
 
 
-def _z_cross(v: FloatArray) -> FloatArray:
-    """``e_z x v`` for vectors ``v`` ``(..., 3)``."""
-    return np.stack([-v[..., 1], v[..., 0], np.zeros_like(v[..., 0])], axis=-1)
+def _rotate_z(c: FloatArray, s: FloatArray, v: _Vectors) -> _Vectors:
+    """``Rz v`` for the cosines, sines of the angles and a vector given by its components."""
+    return c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]
+
+
+def _cross(u: _Vectors, v: _Vectors) -> _Vectors:
+    """``u x v`` for vectors given by their components."""
+    return u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]
+
+
+def _largest_cubic_root(b: FloatArray, c: FloatArray, d: FloatArray) -> FloatArray:
+    """Largest real root of ``u^3 + b u^2 + c u + d = 0``, elementwise.
+
+    Cardano and Viete (Abramowitz & Stegun, "Handbook of Mathematical Functions", 3.8.2):
+    with ``u = w - b/3``, ``w^3 + P w + Q = 0``. If ``(Q/2)^2 + (P/3)^3 <= 0`` the three
+    roots are real, the largest ``2 sqrt(-P/3) cos(phi/3)`` with ``cos(phi) = -(Q/2)
+    (-P/3)^(-3/2)``; otherwise the one real root is ``v - P / (3 v)``, ``v`` the cube root
+    of ``-Q/2 - sign(Q) sqrt((Q/2)^2 + (P/3)^3)`` (the sum without cancellation). One
+    Newton step restores the digits these lose where roots nearly coincide.
+    """
+    big_p = c - b * b / 3.0
+    big_q = (2.0 / 27.0 * b * b - c / 3.0) * b + d
+    disc = 0.25 * big_q * big_q + big_p * big_p * big_p / 27.0
+    rad = np.sqrt(np.maximum(-big_p / 3.0, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        phi = np.arccos(np.clip(-0.5 * big_q / (rad * rad * rad), -1.0, 1.0))
+        v = np.cbrt(-0.5 * big_q - np.copysign(np.sqrt(np.maximum(disc, 0.0)), big_q))
+        w = np.where(disc > 0.0, v - big_p / (3.0 * v), 2.0 * rad * np.cos(phi / 3.0))
+        u = np.where(np.isnan(w), 0.0, w) - b / 3.0  # P = Q = 0: the triple root -b/3
+        slope = (3.0 * u + 2.0 * b) * u + c
+        return np.asarray(np.where(slope != 0.0, u - (((u + b) * u + c) * u + d) / slope, u))
+
+
+def _quadratic_factors(
+    a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Real quadratic factors of the quartics ``t^4 + a t^3 + b t^2 + c t + d`` ``(n,)``.
+
+    Returns ``alpha`` and ``gamma`` ``(2, n)``, the quartic being ``(t^2 + alpha_0 t +
+    gamma_0)(t^2 + alpha_1 t + gamma_1)``, and the backward error ``(n,)``: the largest
+    coefficient error of that product relative to the largest coefficient of the quartic.
+
+    Ferrari's method (Cardano, "Ars Magna", 1545, ch. 39; A&S 3.8.3): with ``t = y - a/4``
+    the quartic is ``y^4 + p y^2 + q y + r``, and for every m it equals ``(y^2 + m)^2 -
+    ((2m - p) y^2 - q y + m^2 - r)``. The bracket is the square ``(s y - e)^2`` when
+    ``q^2 = 4 (2m - p)(m^2 - r)``, a cubic in m; its largest root has ``2m - p >= 0`` (the
+    cubic is ``-q^2 <= 0`` at ``m = p/2``), so ``s = sqrt(2m - p)`` is real and the quartic
+    is ``(y^2 + s y + m - e)(y^2 - s y + m + e)`` with ``e = q / (2s) = sign(q) sqrt(m^2 -
+    r)``. Each form of e loses digits somewhere (s near 0, m^2 near r): the one with the
+    smaller backward error is kept.
+    """
+    a2 = a * a
+    p = b - 0.375 * a2
+    q = c - 0.5 * a * b + 0.125 * a2 * a
+    r = d - 0.25 * a * c + 0.0625 * a2 * b - 3.0 / 256.0 * a2 * a2
+    m = _largest_cubic_root(-0.5 * p, -r, 0.5 * p * r - 0.125 * q * q)
+    s = np.sqrt(np.maximum(2.0 * m - p, 0.0))
+    alpha = np.stack([0.5 * a + s, 0.5 * a - s])
+    base, skew = 0.0625 * a2 + m, 0.25 * a * s  # gamma = base + skew - e, base - skew + e
+
+    def error(e: FloatArray) -> FloatArray:
+        g0, g1 = base + skew - e, base - skew + e
+        return np.asarray(
+            np.maximum(np.abs(alpha[0] * g1 + alpha[1] * g0 - c), np.abs(g0 * g1 - d))
+        )
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e_q = np.where(s > 0.0, 0.5 * q / s, 0.0)
+    e_r = np.copysign(np.sqrt(np.maximum(m * m - r, 0.0)), q)
+    err_q, err_r = error(e_q), error(e_r)
+    e = np.where(err_q <= err_r, e_q, e_r)
+    gamma = np.stack([base + skew - e, base - skew + e])
+    err = np.maximum(np.minimum(err_q, err_r), np.abs(alpha[0] * alpha[1] + 2.0 * base - b))
+    size = np.maximum(np.maximum(1.0, np.abs(a)), np.maximum(np.abs(b), np.abs(c)))
+    return alpha, gamma, err / np.maximum(size, np.abs(d))
+
+
+def _quadratic_roots(alpha: FloatArray, gamma: FloatArray) -> FloatArray:
+    """Real roots ``(4, n)`` (NaN-padded) of the factors ``t^2 + alpha_k t + gamma_k``
+    ``(2, n)``. The larger root comes without cancellation, the smaller from the product
+    ``gamma``. A complex pair within ``_IMAG_TOL`` of the real axis (``|Im t| <= _IMAG_TOL
+    (1 + |t|^2)``, ``|t|^2 = gamma``) is a double root split by rounding, as at a fold: it
+    gives one root, its real part."""
+    disc = 0.25 * alpha * alpha - gamma
+    real = disc >= 0.0
+    near = ~real & (-disc <= (_IMAG_TOL * (1.0 + gamma)) ** 2)
+    large = -0.5 * alpha - np.copysign(np.sqrt(np.maximum(disc, 0.0)), alpha)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        small = np.where(large != 0.0, gamma / large, 0.0)
+    first = np.where(real, large, np.where(near, -0.5 * alpha, np.nan))
+    second = np.where(real, small, np.nan)
+    return np.concatenate([first, second])
+
+
+def _companion_roots(monic: FloatArray) -> FloatArray:
+    """Real roots ``(4, k)`` (NaN-padded) of the quartics ``t^4 + a t^3 + b t^2 + c t + d``
+    with coefficients ``(4, k)`` = (a, b, c, d): eigenvalues of the companion matrices,
+    roots within ``_IMAG_TOL`` of the real axis taken as real."""
+    companion = np.zeros((monic.shape[1], 4, 4))
+    companion[:, 0, :] = -monic.T
+    companion[:, 1, 0] = companion[:, 2, 1] = companion[:, 3, 2] = 1.0
+    t = np.linalg.eigvals(companion).T
+    return np.where(np.abs(t.imag) <= _IMAG_TOL * (1.0 + np.abs(t) ** 2), t.real, np.nan)
+
+
+def _real_quartic_roots(monic: FloatArray) -> FloatArray:
+    """Real roots ``(4, n)`` (NaN-padded; a double root may come once) of the quartics
+    ``t^4 + a t^3 + b t^2 + c t + d`` with finite coefficients ``monic`` ``(4, n)`` = (a, b,
+    c, d).
+
+    From Ferrari's factorisation, or, where its backward error exceeds ``_BACKWARD_TOL``
+    (close complex pairs: about one target in 400 on random arms, none of them with a real
+    root in sampling), from the companion-matrix eigenvalues. Both are backward stable, so
+    the roots are as accurate as the quartic allows: Newton steps on it gain nothing.
+    """
+    alpha, gamma, backward = _quadratic_factors(*monic)
+    t = _quadratic_roots(alpha, gamma)
+    redo = np.nonzero(~(backward <= _BACKWARD_TOL))[0]
+    if len(redo):
+        t[:, redo] = _companion_roots(monic[:, redo])
+    return t
 
 
 # Trigonometric polynomials in theta3: an affine one is [c0, c_cos, c_sin]; a quadratic one
@@ -357,7 +508,8 @@ class Analytic3R(KinematicModel):
         quarter = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]])
         while True:
             q = np.column_stack([np.zeros(len(centres)), centres])
-            f = np.linalg.norm(self._joint_frames(q)[:, 4, :3, 3] - self._base[:3, 3], axis=1)
+            tool = self._tool_stack(self._frame_stack(q)[3])[:, 3]
+            f = np.linalg.norm(tool - self._base[:3, 3, None], axis=0)
             upper = f + lever * h / 2.0
             keep = upper >= f.max()
             if lever * h / 2.0 < tol_m or keep.sum() > 4096:  # a ridge: stop, still a bound
@@ -512,14 +664,29 @@ class Analytic3R(KinematicModel):
 
     # ------------------------------------------------------------------ forward
 
-    def _joint_frames(self, q: FloatArray) -> FloatArray:
-        """``(m, 5, 4, 4)``: A, joint frames 1-3 and the tool pose, for ``q`` ``(m, 3)``."""
-        m = q.shape[0]
-        j1 = _times_rz(np.broadcast_to(self._base, (m, 4, 4)), q[:, 0])
-        j2 = _times_rz(_times(j1, self._o2), q[:, 1])
-        j3 = _times_rz(_times(j2, self._o3), q[:, 2])
-        a = np.broadcast_to(np.eye(4), (m, 4, 4))
-        return np.stack([a, j1, j2, j3, _times(j3, self._o_tool)], axis=1)
+    def _frame_stack(self, q: FloatArray) -> FloatArray:
+        """``(4, 4, 4, m)``: A and joint frames 1-3 for ``q`` ``(m, 3)``, indexed [frame,
+        row, column, configuration].
+
+        The configurations come last, so that every operation runs over long contiguous
+        rows: ``J_i = J_{i-1} O_i Rz(q_i)`` is one (4, 4) x (4, m) product per matrix row
+        for the constant ``O_i`` and a mix of two columns for the turn.
+        """
+        c, s = _cos_sin(np.ascontiguousarray(q.T))
+        frames = np.empty((4, 4, 4, q.shape[0]))
+        frames[0] = np.eye(4)[:, :, None]
+        frames[1:, 3] = np.array([0.0, 0.0, 0.0, 1.0])[:, None]
+        frames[1, :3] = self._base[:3, :, None]
+        _turn(frames[1], c[0], s[0])
+        for i, constant in ((2, self._o2), (3, self._o3)):
+            np.matmul(constant.T, frames[i - 1, :3], out=frames[i, :3])
+            _turn(frames[i], c[i - 1], s[i - 1])
+        return frames
+
+    def _tool_stack(self, joint3: FloatArray) -> FloatArray:
+        """Rows 0-2 ``(3, 4, m)`` of the tool poses ``J3 O_tool``, for joint frames 3
+        ``(4, 4, m)`` as in ``_frame_stack``."""
+        return np.asarray(np.matmul(self._o_tool.T, joint3[:3]))
 
     @staticmethod
     def _as_q(q: FloatArray) -> FloatArray:
@@ -532,42 +699,85 @@ class Analytic3R(KinematicModel):
         convention); the translation is the tool point, metres.
         """
         self._ready()
-        return np.ascontiguousarray(self._joint_frames(self._as_q(q))[:, 4])
+        frames = self._frame_stack(self._as_q(q))
+        out = np.empty((frames.shape[-1], 4, 4))
+        out.transpose(1, 2, 0)[:3] = self._tool_stack(frames[3])
+        out[:, 3] = (0.0, 0.0, 0.0, 1.0)
+        return out
 
     def link_frames(self, q: FloatArray) -> FloatArray:
         """``(m, 4, 4, 4)`` frames in A carrying the link shapes: A and joint frames 1-3."""
         self._ready()
-        return np.ascontiguousarray(self._joint_frames(self._as_q(q))[:, :4])
+        frames = self._frame_stack(self._as_q(q))
+        out = np.empty((frames.shape[-1], 4, 4, 4))
+        out.transpose(1, 2, 3, 0)[...] = frames
+        return out
 
-    def _position_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Tool points ``(m, 3)`` in A and position Jacobians ``(m, 3, 3)`` at ``q`` ``(m, 3)``.
+    def _tool_in_frame2(self, c3: FloatArray, s3: FloatArray) -> _Vectors:
+        """The tool point ``f = Rx(alpha2) Tx(a2) Rz(theta3) Tz(d3) tool3`` in Craig's frame
+        {2}, metres, for the cosines and sines of theta3 (any shape)."""
+        tx, ty, tz = self._tool3
+        w = tz + self._d[2]
+        u = s3 * tx + c3 * ty
+        ca, sa = math.cos(self._al2), math.sin(self._al2)
+        return self._a2 + c3 * tx - s3 * ty, ca * u - sa * w, sa * u + ca * w
 
-        Column i is ``z_i x (p - o_i)``: in joint frame i it is ``e_z x v_i`` with ``v_i``
-        the tool point seen from that frame; points and columns are carried outwards
-        frame by frame with vector operations only (no 4x4 products).
+    def _frame2_to_1(self, c2: FloatArray, s2: FloatArray, v: _Vectors) -> _Vectors:
+        """``Rx(alpha1) Rz(theta2) v``: a vector of Craig's frame {2} seen in frame {1}."""
+        ca, sa = math.cos(self._al1), math.sin(self._al1)
+        across = s2 * v[0] + c2 * v[1]
+        return c2 * v[0] - s2 * v[1], ca * across - sa * v[2], sa * across + ca * v[2]
+
+    def _tool_in_frame1(self, c2: FloatArray, s2: FloatArray, f: _Vectors) -> _Vectors:
+        """The tool point ``Rx(alpha1) Tx(a1) Rz(theta2) Tz(d2) f`` in Craig's frame {1},
+        metres; the tool point in A is then ``B Rz(theta1) Tz(d1)`` of it."""
+        g1, g2, g3 = self._frame2_to_1(c2, s2, (f[0], f[1], f[2] + self._d[1]))
+        return g1 + self._a1, g2, g3
+
+    def _jacobian_in_frame2(self, c2: FloatArray, s2: FloatArray, f: _Vectors) -> _Columns:
+        """Columns ``z_i x (p - o_i)`` of the position Jacobian, in Craig's frame {2}.
+
+        There axis 2 is the z axis, axis 3 passes through ``(a2, 0, 0)`` along ``(0,
+        -sin alpha2, cos alpha2)``, axis 1 through ``(-a1 c2, a1 s2, -d2)`` along ``(sin
+        alpha1 s2, sin alpha1 c2, cos alpha1)``, and the tool point p is ``f``.
         """
-        c, s = np.cos(q).T, np.sin(q).T
-        v3 = np.broadcast_to(self._o_tool[:3, 3], q.shape)
-        cols = _z_cross(v3)[:, None, :]  # column 3, in joint frame 3
-        # into joint frame 2: x_2 = R_O3 Rz(q3) x_3 + t_O3 (columns: no translation)
-        v2 = _rotate_z(v3, c[2], s[2]) @ self._o3[:3, :3].T + self._o3[:3, 3]
-        cols = _rotate_z(cols, c[2], s[2]) @ self._o3[:3, :3].T
-        cols = np.concatenate([_z_cross(v2)[:, None, :], cols], axis=1)
-        v1 = _rotate_z(v2, c[1], s[1]) @ self._o2[:3, :3].T + self._o2[:3, 3]
-        cols = _rotate_z(cols, c[1], s[1]) @ self._o2[:3, :3].T
-        cols = np.concatenate([_z_cross(v1)[:, None, :], cols], axis=1)
-        point = _rotate_z(v1, c[0], s[0]) @ self._base[:3, :3].T + self._base[:3, 3]
-        cols = _rotate_z(cols, c[0], s[0]) @ self._base[:3, :3].T
-        return point, np.swapaxes(cols, 1, 2)
+        sa1, ca1 = math.sin(self._al1), math.cos(self._al1)
+        sa2, ca2 = math.sin(self._al2), math.cos(self._al2)
+        a1, d2 = self._a1, self._d[1]
+        f1, f2, f3 = f
+        axis1 = (sa1 * s2, sa1 * c2, np.full_like(f1, ca1))
+        col1 = _cross(axis1, (f1 + a1 * c2, f2 - a1 * s2, f3 + d2))
+        col2 = (-f2, f1, np.zeros_like(f1))
+        col3 = (-sa2 * f3 - ca2 * f2, ca2 * (f1 - self._a2), sa2 * (f1 - self._a2))
+        return col1, col2, col3
+
+    def _local_tool_and_jacobian(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Tool points ``(3, k)`` and position Jacobians ``(k, 3, 3)`` (d point / d q) for
+        the DH angles ``theta`` ``(3, k)``, in the frame of ``_target_coordinates``
+        (frame B raised by d1 along axis 1), metres."""
+        c, s = _cos_sin(theta)
+        f = self._tool_in_frame2(c[2], s[2])
+        point = _rotate_z(c[0], s[0], self._tool_in_frame1(c[1], s[1], f))
+        columns = [
+            _rotate_z(c[0], s[0], self._frame2_to_1(c[1], s[1], col))
+            for col in self._jacobian_in_frame2(c[1], s[1], f)
+        ]
+        return np.array(point), np.array(columns).transpose(2, 1, 0)
 
     def jacobian_det(self, q: FloatArray) -> FloatArray:
         """Determinant ``(m,)`` of the 3x3 position Jacobian d(tool point)/dq, m^3/rad^3.
 
         It vanishes at the singularities; for the Wenger arm it equals
-        ``d4 (d3 + c3 d4) (d2 s3 + c2 (d3 s3 - r2 c3))``.
+        ``d4 (d3 + c3 d4) (d2 s3 + c2 (d3 s3 - r2 c3))``. Computed in closed form as the
+        triple product of the columns ``z_i x (p - o_i)`` in Craig's frame {2} (rotations
+        keep the determinant; it does not depend on q1).
         """
         self._ready()
-        return np.asarray(np.linalg.det(self._position_jacobian(self._as_q(q))[1]))
+        q = self._as_q(q)
+        c, s = _cos_sin(q[:, 1:].T + self._offset[1:, None])
+        col1, col2, col3 = self._jacobian_in_frame2(c[0], s[0], self._tool_in_frame2(c[1], s[1]))
+        normal = _cross(col2, col3)
+        return np.asarray(col1[0] * normal[0] + col1[1] * normal[1] + col1[2] * normal[2])
 
     def singularity_sign(self, q: FloatArray) -> np.ndarray:
         """Sign (-1, 0, +1) of ``jacobian_det``, ``(m,)`` int8; 0 when ``|det|`` is below
@@ -582,15 +792,15 @@ class Analytic3R(KinematicModel):
     def _target_coordinates(self, points: FloatArray) -> tuple[FloatArray, ...]:
         """Target seen from the foot of axis 1: x, y, height z along axis 1 above d1, and
         the squared distance r (Craig's r = x^2 + y^2 + z^2), each ``(n,)``."""
-        local = (points - self._base[:3, 3]) @ self._base[:3, :3]
-        x, y, z = local[:, 0], local[:, 1], local[:, 2] - self._d[0]
+        x, y, z = ((points - self._base[:3, 3]) @ self._base[:3, :3]).T.copy()
+        z -= self._d[0]
         return x, y, z, x * x + y * y + z * z
 
     def _trig_coefficients(self, r: FloatArray, z: FloatArray) -> FloatArray:
-        """``(n, 5)`` coefficients of E(theta3) for targets at ``r``, ``z`` (see below)."""
+        """``(5, n)`` coefficients of E(theta3) for targets at ``r``, ``z`` (see below)."""
         e_rr, e_zz, e_r, e_z, e_0 = self._model
-        coef = r[:, None] * e_r + z[:, None] * e_z + e_0
-        coef[:, 0] += e_rr * r * r + e_zz * z * z
+        coef = e_r[:, None] * r + e_z[:, None] * z + e_0[:, None]
+        coef[0] += e_rr * r * r + e_zz * z * z
         return np.asarray(coef)
 
     def quartic_coefficients(self, points: FloatArray) -> FloatArray:
@@ -605,7 +815,7 @@ class Analytic3R(KinematicModel):
         """
         self._ready()
         _, _, z, r = self._target_coordinates(np.asarray(points, dtype=float).reshape(-1, 3))
-        a0, a1, b1, a2, b2 = self._trig_coefficients(r, z).T
+        a0, a1, b1, a2, b2 = self._trig_coefficients(r, z)
         if self._a1_zero or self._s1_zero:
             zero = np.zeros_like(a0)
             return np.stack([zero, zero, a0 - a1, 2 * b1, a0 + a1], axis=1)
@@ -615,139 +825,143 @@ class Analytic3R(KinematicModel):
         )
 
     @staticmethod
-    def _roots_degree2(coef: FloatArray) -> FloatArray:
-        """Real roots theta ``(n, 4)`` (NaN-padded) of a degree-2 trigonometric polynomial.
+    def _roots_degree2(coef: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Real roots theta ``(4, n)`` (NaN-padded) of a degree-2 trigonometric polynomial
+        with coefficients ``coef`` ``(5, n)``, and their cosines and sines.
 
         With ``theta = delta + phi`` and ``t = tan(phi / 2)`` the leading coefficient of the
         quartic in t is ``E(delta + pi)``; ``delta`` is chosen per target so that it is the
         largest of eight samples of ``|E|``, which keeps roots away from t = infinity
-        (theta3 = pi is then an ordinary root) and the companion matrix well scaled.
+        (theta3 = pi is then an ordinary root) and the quartic well scaled; its real roots
+        come from ``_real_quartic_roots``.
         """
-        psi = np.arange(8) * (np.pi / 4)
-        basis = np.stack([np.ones(8), np.cos(psi), np.sin(psi), np.cos(2 * psi), np.sin(2 * psi)])
-        best = np.argmax(np.abs(coef @ basis), axis=1)
-        delta = psi[best] - np.pi
-        cd, sd, c2d, s2d = np.cos(delta), np.sin(delta), np.cos(2 * delta), np.sin(2 * delta)
-        a0, a1, b1, a2, b2 = coef.T
+        best = np.argmax(np.abs(_SAMPLE_BASIS @ coef), axis=0)
+        cd, sd, c2d, s2d = _SHIFT_TRIG[:, best]
+        a0, a1, b1, a2, b2 = coef
         a1, b1 = a1 * cd + b1 * sd, b1 * cd - a1 * sd
         a2, b2 = a2 * c2d + b2 * s2d, b2 * c2d - a2 * s2d
-        lead = a0 - a1 + a2
         with np.errstate(divide="ignore", invalid="ignore"):
-            lower = np.stack([2 * b1 - 4 * b2, 2 * a0 - 6 * a2, 2 * b1 + 4 * b2, a0 + a1 + a2])
-            monic = (lower / lead).T
-        ok = np.isfinite(monic).all(axis=1) & (lead != 0)
-        companion = np.zeros((coef.shape[0], 4, 4))
-        companion[:, 0, :] = -np.where(ok[:, None], monic, 0.0)
-        companion[:, 1, 0] = companion[:, 2, 1] = companion[:, 3, 2] = 1.0
-        t = np.linalg.eigvals(companion)
-        real = ok[:, None] & (np.abs(t.imag) <= _IMAG_TOL * (1.0 + np.abs(t) ** 2))
-        return np.where(real, delta[:, None] + 2.0 * np.arctan(t.real), np.nan)
+            monic = np.stack([2 * b1 - 4 * b2, 2 * a0 - 6 * a2, 2 * b1 + 4 * b2, a0 + a1 + a2])
+            monic /= a0 - a1 + a2
+        # not finite for NaN targets, or where E vanishes at all eight samples (E = 0)
+        finite = np.isfinite(monic).all(axis=0)
+        monic[:, ~finite] = 0.0
+        t = _real_quartic_roots(monic)
+        t[:, ~finite] = np.nan
+        # theta = delta + phi, phi = 2 atan(t)
+        c_phi, s_phi = _cos_sin_of_half_tangent(t)
+        theta = _SAMPLES[best] - np.pi + 2.0 * np.arctan(t)
+        return theta, c_phi * cd - s_phi * sd, s_phi * cd + c_phi * sd
 
     @staticmethod
     def _roots_degree1(coef: FloatArray) -> FloatArray:
-        """Real roots theta ``(n, 2)`` of ``c0 + c_cos cos(theta) + c_sin sin(theta) = 0``:
-        ``theta = phi +- acos(-c0 / R)`` with ``R cos(theta - phi)`` the first harmonic."""
-        radius = np.hypot(coef[:, 1], coef[:, 2])
-        phi = np.arctan2(coef[:, 2], coef[:, 1])
+        """Real roots theta ``(2, n)`` of ``c0 + c_cos cos(theta) + c_sin sin(theta) = 0``
+        (coefficients ``(3+, n)``): ``theta = phi +- acos(-c0 / R)`` with ``R cos(theta -
+        phi)`` the first harmonic."""
+        radius = np.hypot(coef[1], coef[2])
+        phi = np.arctan2(coef[2], coef[1])
         with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = -coef[:, 0] / radius
+            ratio = -coef[0] / radius
         ok = np.abs(ratio) <= 1.0 + _ZERO_REL
         half = np.where(ok, np.arccos(np.clip(ratio, -1.0, 1.0)), np.nan)
-        return np.stack([phi + half, phi - half], axis=1)
+        return np.stack([phi + half, phi - half])
 
-    def _candidates(self, points: FloatArray) -> FloatArray:
-        """DH angles ``(n, 4, 3)`` of every root of E, back-substituted (NaN if none)."""
-        x, y, z, r = self._target_coordinates(points)
+    def _candidates(
+        self, x: FloatArray, y: FloatArray, z: FloatArray, r: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """DH angles ``(3, 4, n)`` of every root of E, back-substituted (NaN if none), and
+        the distance ``(4, n)`` of their tool point from the target, metres (NaN if none)."""
         coef = self._trig_coefficients(r, z)
         reduced = self._a1_zero or self._s1_zero
         if reduced:  # two theta3 roots, each with two theta2 branches
-            th3 = np.repeat(self._roots_degree1(coef), 2, axis=1)
+            th3 = self._roots_degree1(coef)[[0, 0, 1, 1]]
+            c3, s3 = _cos_sin(th3)
         else:
-            th3 = self._roots_degree2(coef)
-        # f(theta3): the tool point in frame 2 (see _elimination_model)
-        tx, ty, tz = self._tool3
-        w = tz + self._d[2]
-        d2, a1, a2 = self._d[1], self._a1, self._a2
-        c1, s1 = math.cos(self._al1), math.sin(self._al1)
-        c3, s3 = np.cos(th3), np.sin(th3)
-        u = s3 * tx + c3 * ty
-        f1 = a2 + c3 * tx - s3 * ty
-        f2 = math.cos(self._al2) * u - math.sin(self._al2) * w
-        f3 = math.sin(self._al2) * u + math.cos(self._al2) * w
-        k3 = a2 * a2 + tx * tx + ty * ty + w * w + 2 * a2 * (c3 * tx - s3 * ty)
-        k3 = k3 + a1 * a1 + d2 * d2 + 2 * d2 * f3
-        k4 = c1 * (f3 + d2)
-        rr, zz = r[:, None], z[:, None]
+            th3, c3, s3 = self._roots_degree2(coef)
+        f1, f2, f3 = self._tool_in_frame2(c3, s3)
+        d2, a1 = self._d[1], self._a1
+        s1 = math.sin(self._al1)
+        k3 = f1 * f1 + f2 * f2 + f3 * f3 + (a1 * a1 + d2 * d2) + 2 * d2 * f3
+        k4 = math.cos(self._al1) * (f3 + d2)
         # theta2 from  k1 c2 + k2 s2 = (r - k3) / (2 a1),  k1 s2 - k2 c2 = (z - k4) / s(alpha1)
         if reduced:
             # one relation: R cos(theta2 - phi) = X, or R sin(theta2 - phi) = Y; two branches
             phi = np.arctan2(-f2, f1)
             radius = np.hypot(f1, f2)
             with np.errstate(divide="ignore", invalid="ignore"):
-                relation = (zz - k4) / s1 if self._a1_zero else (rr - k3) / (2 * a1)
+                relation = (z - k4) / s1 if self._a1_zero else (r - k3) / (2 * a1)
                 ratio = relation / radius
             # on axis 2 (radius 0) theta2 is free: keep one candidate, at phi
-            ratio = np.where(radius > _ZERO_REL * self._scale, ratio, 0.0)
+            on_axis2 = radius <= _ZERO_REL * self._scale
+            ratio = np.where(on_axis2, 0.0, ratio)
             ok = np.abs(ratio) <= 1.0 + _ZERO_REL
             ratio = np.clip(ratio, -1.0, 1.0)
+            second = (np.arange(4) % 2 == 1)[:, None]
             if self._a1_zero:
                 branch = np.arcsin(ratio)
-                turn = np.where(np.arange(4) % 2 == 0, branch, np.pi - branch)
+                turn = np.where(second, np.pi - branch, branch)
             else:
                 branch = np.arccos(ratio)
-                turn = np.where(np.arange(4) % 2 == 0, branch, -branch)
-            duplicate = (radius <= _ZERO_REL * self._scale) & (np.arange(4) % 2 == 1)
-            th2 = np.where(ok & ~duplicate, phi + turn, np.nan)
+                turn = np.where(second, -branch, branch)
+            th2 = np.where(ok & ~(on_axis2 & second), phi + turn, np.nan)
+            c2, s2 = _cos_sin(th2)
         else:
-            big_x = (rr - k3) / (2 * a1)
-            big_y = (zz - k4) / s1
-            th2 = np.arctan2(-f2 * big_x + f1 * big_y, f1 * big_x + f2 * big_y)
-        c2, s2 = np.cos(th2), np.sin(th2)
-        g1 = a1 + c2 * f1 - s2 * f2
-        g2 = c1 * (s2 * f1 + c2 * f2) - s1 * (f3 + d2)
+            big_x, big_y = (r - k3) / (2 * a1), (z - k4) / s1
+            # cos and sin of theta2 = atan2(num, den) without trigonometry
+            num, den = f1 * big_y - f2 * big_x, f1 * big_x + f2 * big_y
+            th2 = np.arctan2(num, den)
+            norm = np.sqrt(num * num + den * den)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                c2 = np.where(norm == 0.0, 1.0, den / norm)
+                s2 = np.where(norm == 0.0, 0.0, num / norm)
+        g1, g2, g3 = self._tool_in_frame1(c2, s2, (f1, f2, f3))
         # (x + i y) = exp(i theta1) (g1 + i g2). On axis 1 (x = y = g1 = g2 = 0) theta1 is
         # free: pick 0, so that both copies of the double root give one solution.
-        on_axis = np.hypot(x, y) <= _ZERO_LENGTH_M * self._scale
-        th1 = np.where(on_axis[:, None], 0.0, np.arctan2(y, x)[:, None] - np.arctan2(g2, g1))
-        return np.stack([th1, th2, th3], axis=2)
+        rho = np.sqrt(x * x + y * y)
+        on_axis = rho <= _ZERO_LENGTH_M * self._scale
+        th1 = np.where(on_axis, 0.0, np.arctan2(y, x) - np.arctan2(g2, g1))
+        # the tool point Rz(theta1) g lies at the target's azimuth, |g_xy| from axis 1
+        radial = np.sqrt(g1 * g1 + g2 * g2) - rho
+        if on_axis.any():  # there theta1 = 0 instead
+            radial = np.where(on_axis, np.sqrt((g1 - x) ** 2 + (g2 - y) ** 2), radial)
+        residual = np.sqrt(radial * radial + (g3 - z) ** 2)
+        return np.stack([th1, th2, th3]), residual
 
-    def _polish(self, q: FloatArray, points: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Newton steps ``q -= J^-1 (p(q) - target)`` on the finite rows of ``q`` ``(N, 3)``
-        (pseudo-inverse near singularities), each kept only where it lowers the residual;
-        returns the polished q and the residuals ``(N,)``, metres (inf for NaN rows)."""
-        residual = np.full(q.shape[0], np.inf)
-        live = np.isfinite(q).all(axis=1)
-        qs, target = q[live], points[live]
-        pos, jac = self._position_jacobian(qs)
-        err = np.linalg.norm(pos - target, axis=1)
+    def _refine(
+        self,
+        theta: FloatArray,
+        residual: FloatArray,
+        goal: FloatArray,
+        tol: float,
+    ) -> None:
+        """Newton steps ``theta -= J^+ (p(theta) - goal)`` on the candidates ``(3, 4, n)``
+        whose ``residual`` ``(4, n)`` exceeds ``tol`` (near folds, or roots taken as real
+        from a complex pair), each kept only where it lowers the residual; both arrays are
+        updated in place. ``goal`` ``(3, n)`` are the targets as in ``_target_coordinates``.
+        """
+        slot, target = np.nonzero(residual > tol)
+        if not len(slot):
+            return
+        th, goal = theta[:, slot, target], goal[:, target]
+        point, jac = self._local_tool_and_jacobian(th)
+        err = np.linalg.norm(point - goal, axis=0)
         for _ in range(_NEWTON_STEPS):
-            singular = np.abs(np.linalg.det(jac)) <= 1e-6 * self._scale**3
-            step = np.empty_like(qs)
-            rhs = pos - target
-            step[~singular] = np.linalg.solve(jac[~singular], rhs[~singular, :, None])[..., 0]
-            step[singular] = np.einsum("nij,nj->ni", np.linalg.pinv(jac[singular]), rhs[singular])
-            trial = qs - step
-            pos_t, jac_t = self._position_jacobian(trial)
-            err_t = np.linalg.norm(pos_t - target, axis=1)
+            trial = th - np.einsum("kij,jk->ik", np.linalg.pinv(jac), point - goal)
+            point_t, jac_t = self._local_tool_and_jacobian(trial)
+            err_t = np.linalg.norm(point_t - goal, axis=0)
             better = err_t < err
-            qs[better], pos[better], jac[better], err[better] = (
-                trial[better],
-                pos_t[better],
-                jac_t[better],
-                err_t[better],
-            )
-        q = q.copy()
-        q[live] = qs
-        residual[live] = err
-        return q, residual
+            th[:, better], point[:, better] = trial[:, better], point_t[:, better]
+            jac[better], err[better] = jac_t[better], err_t[better]
+        theta[:, slot, target] = th
+        residual[slot, target] = err
 
     def _within_limits(self, q: FloatArray) -> tuple[FloatArray, BoolArray]:
-        """The representative of each angle modulo 2 pi nearest the middle of its limits,
-        and whether all three lie within the limits."""
-        lower, upper = self._lower, self._upper
-        turns = np.round(((lower + upper) / 2 - q) / (2 * np.pi))
-        rep = q + 2 * np.pi * turns
-        ok = ((rep >= lower - _LIMIT_TOL_RAD) & (rep <= upper + _LIMIT_TOL_RAD)).all(axis=-1)
+        """The representative of each angle of ``q`` ``(3, ...)`` modulo 2 pi nearest the
+        middle of its limits, and whether all three lie within the limits."""
+        shape = (3,) + (1,) * (q.ndim - 1)
+        lower, upper = self._lower.reshape(shape), self._upper.reshape(shape)
+        rep = q + 2 * np.pi * np.round(((lower + upper) / 2 - q) / (2 * np.pi))
+        ok = ((rep >= lower - _LIMIT_TOL_RAD) & (rep <= upper + _LIMIT_TOL_RAD)).all(axis=0)
         return np.clip(rep, lower, upper), ok
 
     def solve_ik(self, targets: IKTargets, seeds: FloatArray | None = None) -> IKSolutions:
@@ -767,30 +981,27 @@ class Analytic3R(KinematicModel):
             reproduce the target to ``max(1e-9 m, 1e-13 reach)``, lie within the joint limits
             and are distinct modulo 2 pi (closer than 1e-7 rad counts as one); the other
             slots are NaN. Near a fold (double root), roots whose imaginary part is of the
-            order of sqrt(machine epsilon) are taken as real, polished by Newton steps on the
-            forward kinematics, and kept only if their residual passes.
+            order of sqrt(machine epsilon) are taken as real; candidates that miss the
+            target are polished by Newton steps on the forward kinematics and kept only if
+            their residual then passes.
         """
         self._ready()
         points = np.asarray(targets.points, dtype=np.float64).reshape(-1, 3)
-        n = points.shape[0]
-        theta = self._candidates(points)
-        q = (theta - self._offset).reshape(-1, 3)
-        q, residual = self._polish(q, np.repeat(points, 4, axis=0))
-        q, in_limits = self._within_limits(q)
-        q = q.reshape(n, 4, 3)
+        x, y, z, r = self._target_coordinates(points)
+        theta, residual = self._candidates(x, y, z, r)
         tol = max(1e-9, 1e-13 * self._reach)
-        valid = (residual <= tol).reshape(n, 4) & in_limits.reshape(n, 4)
+        self._refine(theta, residual, np.stack([x, y, z]), tol)
+        q, in_limits = self._within_limits(theta - self._offset[:, None, None])
+        valid = (residual <= tol) & in_limits
         # representatives lie within pi of the middle of the limits: |difference| <= 2 pi
-        for j in range(1, 4):
-            for i in range(j):
-                gap = np.abs(q[:, i] - q[:, j])
-                same = (np.minimum(gap, 2 * np.pi - gap) < _DISTINCT_RAD).all(axis=1)
-                valid[:, j] &= ~(valid[:, i] & same)
-        q[~valid] = np.nan
-        order = np.argsort(~valid, axis=1, kind="stable")
-        q = np.take_along_axis(q, order[:, :, None], axis=1)
-        valid = np.take_along_axis(valid, order, axis=1)
-        return IKSolutions(q=q, valid=valid)
+        gap = np.abs(q[:, _PAIRS[0]] - q[:, _PAIRS[1]])
+        same = np.all(np.minimum(gap, 2 * np.pi - gap) < _DISTINCT_RAD, axis=0)
+        for pair, (i, j) in enumerate(zip(*_PAIRS, strict=True)):
+            valid[j] &= ~(valid[i] & same[pair])
+        order = _VALID_FIRST[_SLOT_BITS @ valid]
+        rows = np.arange(valid.shape[1])[:, None]
+        q = np.where(valid, q, np.nan).transpose(2, 1, 0)[rows, order]
+        return IKSolutions(q=q, valid=valid.T[rows, order])
 
     # ----------------------------------------------------------------- geometry
 
