@@ -314,9 +314,9 @@ def test_path_too_large_for_the_resolution() -> None:
 
 
 def test_degenerate_path_is_refused() -> None:
-    for encoder in (octree(1.0), PathSamplesEncoder()):
-        with pytest.raises(ConfigError, match="at least two finite vertices"):
-            encoder.encode(TaskPath(np.zeros((1, 3))))
+    for points in (np.zeros((1, 3)), np.array([[0, 0, 0], [1, np.nan, 0]]), np.zeros((3, 2))):
+        with pytest.raises(ValueError, match="at least two finite"):
+            TaskPath(points)
 
 
 def test_long_path_encodes_fast() -> None:

@@ -273,6 +273,19 @@ class TaskPath:
     points: FloatArray
     rotations: FloatArray | None = None
 
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2 or not np.isfinite(pts).all():
+            raise ValueError(
+                f"a task path needs at least two finite (x, y, z) vertices, not an array of "
+                f"shape {pts.shape}"
+            )
+        if self.rotations is not None and np.shape(self.rotations) != (len(pts), 3, 3):
+            raise ValueError(
+                f"task path rotations must have shape ({len(pts)}, 3, 3), not "
+                f"{np.shape(self.rotations)}"
+            )
+
     @property
     def arc_lengths(self) -> FloatArray:
         """``(p,)`` arc length t of every vertex, in metres (t = 0 at the first)."""

@@ -207,11 +207,6 @@ class OctreeEncoder(SpaceEncoder):
     def encode(self, path: TaskPath) -> TaskCells:
         h = self.params.cell_size_m
         pts = np.asarray(path.points, dtype=float)
-        if pts.ndim != 2 or pts.shape[0] < 2 or not np.isfinite(pts).all():
-            raise ConfigError(
-                "The task path needs at least two finite vertices to be encoded "
-                f"(got an array of shape {pts.shape})."
-            )
         u = morton.grid_coordinates(pts, h)
         _check_extent(u, h)
         arc = path.arc_lengths

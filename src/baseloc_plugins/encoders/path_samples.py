@@ -44,11 +44,6 @@ class PathSamplesEncoder(SpaceEncoder):
     def encode(self, path: TaskPath) -> TaskCells:
         s = self.params.spacing_m
         pts = np.asarray(path.points, dtype=float)
-        if pts.ndim != 2 or pts.shape[0] < 2 or not np.isfinite(pts).all():
-            raise ConfigError(
-                "The task path needs at least two finite vertices to be encoded "
-                f"(got an array of shape {pts.shape})."
-            )
         # The samples lie within the vertices' bounding box: check its extent first.
         corners = np.floor(morton.grid_coordinates(pts, s))
         span = float((corners.max(axis=0) - corners.min(axis=0)).max()) + 1
