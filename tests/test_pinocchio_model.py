@@ -15,6 +15,7 @@ from baseloc_core.errors import ConfigError
 from baseloc_core.testing.checks import checks_for
 from baseloc_core.types import FloatArray, IKTargets, rpy_matrix
 from baseloc_plugins.kinematics import _pin_robots
+from baseloc_plugins.kinematics._pin_branches import BranchSolver
 from baseloc_plugins.kinematics.pinocchio_model import PinocchioModel
 
 REFERENCE = json.loads((Path(__file__).parent / "data" / "ur5_ik.json").read_text())
@@ -362,6 +363,7 @@ def test_continuation_keeps_branches_along_the_path() -> None:
     assert step.max() < 0.05
     # and the sets are those of independent solves
     some = np.arange(0, 240, 37)
+    assert path.rotations is not None
     alone = m.solve_ik(IKTargets(path.points[some], path.rotations[some]))
     for row, i in enumerate(some):
         assert same_sets(sols.q[i][sols.valid[i]], alone.q[row][alone.valid[row]], 1e-8)
@@ -542,3 +544,145 @@ def test_unknown_tool_frame_suggests() -> None:
 def test_pose_mode_needs_orientations() -> None:
     with pytest.raises(ConfigError, match="'pose' mode but the targets have no tool orientation"):
         model("ur5").solve_ik(IKTargets(np.zeros((1, 3))))
+
+
+# ----------------------------------------------------------------- reach, speed
+
+
+def farthest_found(m: PinocchioModel, centre: FloatArray, point: FloatArray | None) -> float:
+    """The largest distance from ``centre`` (frame A) of the tool point, or of ``point``
+    given in the tool frame, found by sampling and projected gradient ascent, metres."""
+    lo, hi = m.joint_limits
+    lo, hi = np.maximum(lo, -math.pi), np.minimum(hi, math.pi)
+    rng = np.random.default_rng(17)
+
+    def where(q: FloatArray) -> FloatArray:
+        pose = m.forward(q)
+        local = np.zeros(3) if point is None else point
+        return np.asarray(pose[:, :3, 3] + pose[:, :3, :3] @ local - centre)
+
+    q = lo + rng.random((20000, m.dof)) * (hi - lo)
+    q = q[np.argsort(-np.linalg.norm(where(q), axis=1))[:48]]
+    for _ in range(300):
+        d = where(q)
+        jac = m.jacobian(q)[:, :3]  # the tool point's; a tool-frame point adds w x r
+        if point is not None:
+            r = m.forward(q)[:, :3, :3] @ point
+            jac = jac + np.cross(m.jacobian(q)[:, 3:].transpose(0, 2, 1), r[:, None]).transpose(
+                0, 2, 1
+            )
+        step = np.einsum("mij,mi->mj", jac, d / np.linalg.norm(d, axis=1)[:, None])
+        q = np.clip(q + 0.05 * step, lo, hi)
+    return float(np.linalg.norm(where(q), axis=1).max())
+
+
+@pytest.mark.parametrize("robot", ["ur5", "ur10", "kinova", "panda"])
+def test_reach_is_certified_and_tight(robot: str) -> None:
+    m = model(robot)
+    found = farthest_found(m, np.zeros(3), None)
+    # a certified bound, within 1 mm of the farthest distance (the ascent may stop short)
+    assert found <= m.reach_m <= found + 2e-3
+    assert m.reach_m <= m._arm.chain.reach_bound() + 1e-8  # never looser than the link sum
+    space = m._arm.workspace
+    assert space is not None and space.wrist is not None
+    # the workspace spheres: certified; within 1 mm too, but the Kinova's tool sphere
+    # (its search runs out of boxes: 9 mm)
+    found = farthest_found(m, space.centre, None)
+    assert found <= space.tool_radius_m <= found + 1e-2
+    found = farthest_found(m, space.centre, space.wrist)
+    assert found <= space.wrist_radius_m <= found + 2e-3
+
+
+@pytest.mark.parametrize("robot", ["ur5", "kinova", "so100", "panda"])
+def test_workspace_test_keeps_every_reachable_target(robot: str) -> None:
+    m = model(robot)
+    space = m._arm.workspace
+    assert space is not None
+    pose = m.forward(random_q(m, 20000, 21))
+    assert space.may_reach(pose[:, :3, 3], pose[:, :3, :3]).all()
+    # targets pushed outwards: those the test drops have no solution at all
+    pts = pose[:400, :3, 3] * np.linspace(1.0, 1.4, 400)[:, None]
+    out = ~space.may_reach(pts, pose[:400, :3, :3])
+    assert out.sum() > 50
+    blind = BranchSolver(m._arm.chain, pose=True, settings=m._solver.settings)
+    _, valid = blind.solve(pts[out], pose[:400, :3, :3][out], False, None)
+    assert not valid.any()
+
+
+@pytest.mark.parametrize(
+    ("robot", "task"), [("ur5", "pose"), ("ur5", "position"), ("panda", "pose")]
+)
+def test_batch_and_single_agree_bit_for_bit(robot: str, task: str) -> None:
+    m = model(robot, task)
+    targets = targets_of(m, random_q(m, 5, 23))
+    batch = m.solve_ik(targets)
+    for i in range(5):
+        rot = None if targets.rotations is None else targets.rotations[i : i + 1]
+        one = m.solve_ik(IKTargets(targets.points[i : i + 1], rot))
+        assert np.array_equal(one.valid[0], batch.valid[i])
+        assert np.array_equal(np.nan_to_num(one.q[0]), np.nan_to_num(batch.q[i]))
+
+
+def test_warm_evaluations_find_what_cold_ones_find() -> None:
+    """Seeded by the previous base's solutions, along a path whose number of solutions
+    changes (8, 4, 0 and beyond the workspace test) as the base moves."""
+    m = model("ur5")
+    n = 90
+    x = np.linspace(0.25, 1.05, n)
+    rots = np.repeat(DOWN[None], n, axis=0)
+    seeds = None
+    counts = set()
+    for dx, dy in [(0, 0), (0.01, 0), (0.02, 0.01), (0.05, 0.01), (0.03, -0.02), (-0.04, 0.0)]:
+        pts = np.stack([x - dx, np.full(n, 0.2 - dy), np.full(n, 0.1)], axis=1)
+        warm = m.solve_ik(IKTargets(pts, rots, path_ordered=True), seeds=seeds)
+        cold = m.solve_ik(IKTargets(pts, rots, path_ordered=True))
+        for i in range(n):
+            assert same_sets(warm.q[i][warm.valid[i]], cold.q[i][cold.valid[i]], 1e-8), i
+        counts |= set(warm.counts.tolist())
+        seeds = np.where(warm.valid[..., None], warm.q, np.nan)
+    assert {0, 4, 8} <= counts
+
+
+def test_newton_batch_mixes_budgets_without_changing_results() -> None:
+    from baseloc_plugins.kinematics import _pin_branches as branches
+    from baseloc_plugins.kinematics import _pin_newton as newton
+
+    m = model("ur5")
+    chain = m._arm.chain
+    pose = m.forward(random_q(m, 40, 29))
+    targets = newton.Targets(
+        np.ascontiguousarray(pose[:, :3, 3].T), newton.unit_columns(pose[:, :3, :3])
+    )
+    q0 = np.ascontiguousarray(random_q(m, 40, 31).T)
+    group = np.arange(40) % 2
+    options = (branches._SEEDED, branches._STARTS)
+    mixed = newton.solve(chain, targets, q0, options, group)
+    for g, opts in enumerate(options):
+        idx = np.nonzero(group == g)[0]
+        alone = newton.solve(chain, targets.take(idx), np.ascontiguousarray(q0[:, idx]), opts)
+        assert np.array_equal(mixed.q[:, idx], alone.q)
+        assert np.array_equal(mixed.position_error[idx], alone.position_error)
+    # the elimination solves symmetric positive definite systems
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(6, 6, 30))
+    spd = np.einsum("ikm,jkm->ijm", a, a) + 0.1 * np.eye(6)[:, :, None]
+    b = rng.normal(size=(6, 30))
+    x = newton.spd_solve(np.concatenate([spd, b[:, None]], axis=1))
+    expected = np.linalg.solve(spd.transpose(2, 0, 1), b.T[..., None])[..., 0].T
+    assert np.allclose(x, expected, rtol=1e-10, atol=1e-12)
+
+
+def test_the_plain_pinocchio_loop_baseline_computes_the_same_map() -> None:
+    """``benchmarks.cases.ur5_pinocchio_loop`` (the baseline of the speed ratio) does the
+    work of the fast evaluation: the same solutions, free flags and links."""
+    from benchmarks import cases
+
+    case = cases.ur5_case(60)
+    fast = case.fast
+    fast.base_feasible = lambda base: True  # type: ignore[method-assign]  # as the loop
+    fast._evaluate(case.base, 0, case.n_cells)  # seeds, as in the benchmark
+    cmap = fast._evaluate(case.base, 0, case.n_cells)
+    q, free, links = cases.pinocchio_loop_map(case)
+    assert np.array_equal(free, cmap.free) and np.array_equal(links >= 0, cmap.next_node >= 0)
+    for i in range(case.n_cells):
+        assert same_sets(q[i][~np.isnan(q[i, :, 0])], cmap.q[i][~np.isnan(cmap.q[i, :, 0])], 1e-8)

@@ -20,26 +20,58 @@ Sources of candidates
 * **continuation** along ``path_ordered`` targets: the solutions of a neighbour are starts
   for the next target, slot for slot (branch tracking).
 
+Reach
+-----
+Targets outside the certified workspace spheres (``_pin_reach.Workspace``) provably have
+no solution: they get no Newton run at all and count as complete.
+
+Budgets
+-------
+Newton runs get ``_STARTS`` (60 iterations) for a full multi-start (and its closure off a
+path), ``_SEEDED`` (25) from seeds and neighbours, ``_NEARBY`` (12) from those of the warm
+case, ``_PROBE`` (20) for the shorter multi-starts along a path. Runs of different kinds
+share one batch where they do not depend on each other: a batch costs about its longest
+run, whatever its size.
+
 Path-ordered targets
 --------------------
 1. seeds everywhere (one batch);
 2. *anchors* every ``multistart_every`` targets (and the last) get a full multi-start when
    some slot is still free. Finite solution sets: all anchors at once, then each anchor's
    solutions are continued into both neighbouring anchors (a branch a multi-start missed is
-   recovered), an anchor still holding fewer solutions than a neighbour gets the closure,
-   and, without seeds, slots are renumbered in path order so that a branch keeps its
-   slot. A continuum: anchors one after the other, each continued from the previous
-   one before its own multi-start solutions fill the free slots, so that the sample
-   follows the path;
+   recovered), an anchor still holding fewer solutions than a neighbour gets the closure
+   (probe budget), and, without seeds, slots are renumbered in path order so that a
+   branch keeps its slot. A continuum: anchors one after the other, each continued from
+   the previous one before its own multi-start solutions fill the free slots, so that the
+   sample follows the path;
 3. the targets between anchors are filled by bisection: the midpoint of two solved targets
    is continued from both (left first), level by level; where the two neighbours hold a
    different number of solutions (a branch appears or vanishes in between; for a
    continuum: wherever a slot is free) and the midpoint has free slots, it gets its own
-   multi-start.
+   multi-start (finite sets: a probe, in the batch of the continuation).
 
 Stretches shorter than ``multistart_every`` targets in which a branch appears and vanishes
 again without touching a multi-started target can be missed; ``multistart_every = 1``
 multi-starts every target.
+
+Path-ordered targets with seeds (finite sets, the warm case)
+------------------------------------------------------------
+The seeds are taken as the complete result at a nearby base, so only what may have
+changed is searched:
+
+1. one batch: the seeds; a *probe* (multi-start with the ``_PROBE`` budget) at the
+   anchors holding fewer seeds than slots and at targets with no seed; and, at every
+   target with fewer seeds than slots, its path neighbours' seeds;
+2. a target whose seeds fail or jump (a solution more than ``_FAR_APART_RAD`` from its
+   seed) is probed and continued from all its neighbours' solutions in the first
+   *sweep*; every sweep continues the solutions found in the previous batch into the
+   neighbours with free slots, until none is found. When more than a quarter of the
+   seeded targets fail or jump, the seeds come from afar: the search of the previous
+   section runs instead.
+
+A branch that appears as the base moves (two solutions born at a fold) is so found where
+it enters from a neighbouring target or where it reaches a probed target; a seed that no
+longer converges leaves its slot free, to be refilled from the neighbours.
 
 Redundant chains (more joints than task dimensions) have a continuum of solutions: the
 slots then hold a sample of it. Multi-start candidates are taken farthest-first from the
@@ -57,6 +89,7 @@ import numpy as np
 from baseloc_core.types import BoolArray, FloatArray, IntArray
 from baseloc_plugins.kinematics import _pin_newton as newton
 from baseloc_plugins.kinematics._pin_chain import TWO_PI, SerialChain
+from baseloc_plugins.kinematics._pin_reach import Workspace
 
 VERIFY_TOL = 1e-9
 """A solution is valid when its tool position (metres) and orientation (radians) errors,
@@ -64,7 +97,9 @@ recomputed by forward kinematics, are at most this."""
 
 _NEWTON_TOL = 1e-12  # stop iterating below this error (metres, radians)
 _SEEDED = newton.Options(max_iter=25, lam0=1e-6, tol=_NEWTON_TOL, max_step=1.0)
+_NEARBY = newton.Options(max_iter=12, lam0=1e-6, tol=_NEWTON_TOL, max_step=1.0)
 _STARTS = newton.Options(max_iter=60, lam0=1e-2, tol=_NEWTON_TOL, max_step=1.0)
+_PROBE = newton.Options(max_iter=20, lam0=1e-2, tol=_NEWTON_TOL, max_step=1.0)
 _TURN_ROUNDS = 2
 _FAR_APART_RAD = 1.0  # neighbours' slots this different are followed both
 _FOLD_RATIO = 0.05  # sigma_min / sigma_max below which a solution is near a fold
@@ -121,24 +156,37 @@ def halton(count: int, dims: int) -> FloatArray:
 
 class _Table:
     """Solution slots of ``n`` targets: ``q`` ``(n, k, dof)``, ``occupied`` and ``fresh``
-    (found in this call, not from the caller's seeds)."""
+    (found in this call, not from the caller's seeds), and ``capacity`` ``(n,)``: ``k``, or
+    0 for a target proven out of reach."""
 
-    def __init__(self, n: int, k: int, dof: int) -> None:
+    def __init__(self, n: int, k: int, dof: int, reachable: BoolArray) -> None:
         self.q = np.full((n, k, dof), np.nan)
         self.occupied = np.zeros((n, k), dtype=bool)
         self.fresh = np.zeros((n, k), dtype=bool)
+        self.capacity = np.where(reachable, k, 0)
 
     def counts(self, idx: IntArray | slice = slice(None)) -> IntArray:
         return np.asarray(self.occupied[idx].sum(axis=-1), dtype=np.int64)
+
+    def short(self, idx: IntArray | slice = slice(None)) -> BoolArray:
+        """Targets that may hold more solutions than they do."""
+        return np.asarray(self.counts(idx) < self.capacity[idx])
 
 
 class BranchSolver:
     """Finds every solution (or a spread sample of them) of batches of IK targets."""
 
-    def __init__(self, chain: SerialChain, pose: bool, settings: BranchSettings) -> None:
+    def __init__(
+        self,
+        chain: SerialChain,
+        pose: bool,
+        settings: BranchSettings,
+        workspace: Workspace | None = None,
+    ) -> None:
         self.chain = chain
         self.pose = pose
         self.settings = settings
+        self.workspace = workspace
         self.k = settings.max_solutions
         # starts span the limits, or one turn about their middle for full-turn joints
         mid = 0.5 * (chain.lower + chain.upper)
@@ -148,6 +196,7 @@ class BranchSolver:
         self.angle = chain.revolute
         # full-turn joints are compared modulo 2 pi; limited joints and lengths directly
         self._period = np.where(chain.wraps, TWO_PI, 0.0)
+        self._wraps = (bool(chain.wraps.all()), bool(chain.wraps.any()))
 
     # ------------------------------------------------------------------ public entry
 
@@ -166,21 +215,32 @@ class BranchSolver:
         n = points.shape[0]
         cols = None if rotations is None else newton.unit_columns(rotations)
         targets = newton.Targets(np.ascontiguousarray(points.T), cols)
-        table = _Table(n, self.k, self.chain.dof)
+        reachable = np.ones(n, dtype=bool)
+        if self.workspace is not None:
+            reachable = self.workspace.may_reach(points, rotations if self.pose else None)
+        table = _Table(n, self.k, self.chain.dof, reachable)
         if n == 0:
             return table.q, table.occupied
-        all_idx = np.arange(n)
-        if seeds is not None and seeds.shape[1]:
-            s = seeds.shape[1]
-            q, ok = self._run(targets, all_idx, seeds, seeded=True)
-            pref = np.broadcast_to(np.where(np.arange(s) < self.k, np.arange(s), -1), (n, s))
-            pref = np.ascontiguousarray(pref)
-            self._offer(table, all_idx, q, ok, pref, fresh=False)
+        live = np.nonzero(reachable)[0]
+        if seeds is not None and not seeds.shape[1]:
+            seeds = None
+        finite = self.settings.spacing_rad is None
+        if seeds is not None and path_ordered and finite and n > 2:
+            self._warm(table, targets, seeds)
+            return table.q, table.occupied
+        if seeds is not None:
+            q, ok = self._run(targets, live, seeds[live], seeded=True)
+            self._offer(table, live, q, ok, self._seed_slots(live.size, seeds.shape[1]), False)
         if path_ordered and n > 2:
             self._path(table, targets, align=seeds is None)
         else:
-            self._multistart(table, targets, all_idx[table.counts() < self.k])
+            self._multistart(table, targets, live[table.short(live)])
         return table.q, table.occupied
+
+    def _seed_slots(self, t: int, s: int) -> IntArray:
+        """Preferred slots ``(t, s)`` of seed columns: their own index, ``-1`` beyond k."""
+        pref = np.where(np.arange(s) < self.k, np.arange(s), -1)
+        return np.ascontiguousarray(np.broadcast_to(pref, (t, s)))
 
     # ---------------------------------------------------------------- newton batches
 
@@ -192,21 +252,46 @@ class BranchSolver:
         Returns solutions ``(t, c, dof)`` (angles of full-turn joints taken nearest to the
         start when ``seeded``, else nearest to 0, inside the limits) and ``(t, c)`` validity.
         """
-        t, c, dof = starts.shape
-        flat = starts.reshape(t * c, dof)
-        live = np.nonzero(~np.isnan(flat).any(axis=1))[0]
-        q_out = np.full((t * c, dof), np.nan)
-        ok_out = np.zeros(t * c, dtype=bool)
-        if live.size:
-            which = np.repeat(idx, c)[live]
-            q0 = np.ascontiguousarray(flat[live].T)
-            opts = _SEEDED if seeded else _STARTS
-            res = newton.solve(self.chain, targets.take(which), q0, opts)
+        return self._runs(targets, [(idx, starts, _SEEDED if seeded else _STARTS)])[0]
+
+    def _runs(
+        self,
+        targets: newton.Targets,
+        runs: list[tuple[IntArray, FloatArray, newton.Options]],
+    ) -> list[tuple[FloatArray, BoolArray]]:
+        """Several ``_run`` in one Newton batch: ``(idx, starts, options)`` each; seeded
+        runs (``_SEEDED``, ``_NEARBY``) keep angles near their starts."""
+        flats, lives, which, group, refs = [], [], [], [], []
+        options = tuple(dict.fromkeys(o for _, _, o in runs))
+        for idx, starts, opts in runs:
+            t, c, dof = starts.shape
+            flat = starts.reshape(t * c, dof)
+            live = np.nonzero(~np.isnan(flat).any(axis=1))[0]
+            flats.append(flat[live])
+            lives.append(live)
+            which.append(np.repeat(idx, c)[live])
+            group.append(np.full(live.size, options.index(opts)))
+            refs.append(np.full(live.size, opts in (_SEEDED, _NEARBY)))
+        q0 = np.ascontiguousarray(np.concatenate(flats).T)
+        solved = np.empty_like(q0)
+        ok = np.zeros(q0.shape[1], dtype=bool)
+        if q0.shape[1]:
+            res = newton.solve(
+                self.chain, targets.take(np.concatenate(which)), q0, options, np.concatenate(group)
+            )
             ok = (res.position_error <= VERIFY_TOL) & (res.angle_error <= VERIFY_TOL)
-            ref = q0 if seeded else np.zeros_like(q0)
-            q_out[live] = self._representative(res.q, ref).T
-            ok_out[live] = ok
-        return q_out.reshape(t, c, dof), ok_out.reshape(t, c)
+            ref = np.where(np.concatenate(refs), q0, 0.0)
+            solved = self._representative(res.q, ref)
+        out, at = [], 0
+        for (_, starts, _), live in zip(runs, lives, strict=True):
+            t, c, dof = starts.shape
+            q_out = np.full((t * c, dof), np.nan)
+            ok_out = np.zeros(t * c, dtype=bool)
+            q_out[live] = solved[:, at : at + live.size].T
+            ok_out[live] = ok[at : at + live.size]
+            at += live.size
+            out.append((q_out.reshape(t, c, dof), ok_out.reshape(t, c)))
+        return out
 
     def _representative(self, q: FloatArray, ref: FloatArray) -> FloatArray:
         """Angles of full-turn joints moved by multiples of 2 pi next to ``ref``, inside the
@@ -223,8 +308,18 @@ class BranchSolver:
         """Largest joint difference of ``a`` and ``b`` (broadcast ``(..., dof)``), angles of
         full-turn joints modulo 2 pi; NaN where either is NaN."""
         d = a - b
-        d -= self._period * np.rint(d / TWO_PI)
-        return np.asarray(np.abs(d).max(axis=-1))
+        every, some = self._wraps
+        if every:
+            turns = np.rint(d * (1.0 / TWO_PI))
+            turns *= TWO_PI
+            d -= turns
+        elif some:
+            d -= self._period * np.rint(d * (1.0 / TWO_PI))
+        np.abs(d, out=d)
+        out = d[..., 0].copy()
+        for j in range(1, d.shape[-1]):  # faster than a max over the short last axis
+            np.maximum(out, d[..., j], out=out)
+        return out
 
     # ------------------------------------------------------------------------- slots
 
@@ -296,8 +391,7 @@ class BranchSolver:
 
     def _candidates(self, targets: newton.Targets, idx: IntArray) -> tuple[FloatArray, BoolArray]:
         """Multi-start solutions ``(t, S, dof)`` of targets ``idx``."""
-        starts = np.broadcast_to(self.starts, (idx.size, *self.starts.shape))
-        return self._run(targets, idx, starts, seeded=False)
+        return self._run(targets, idx, self._halton(idx), seeded=False)
 
     def _offer_columns(
         self, table: _Table, idx: IntArray, cand: FloatArray, ok: BoolArray, fresh: bool
@@ -339,7 +433,7 @@ class BranchSolver:
             direction = np.full_like(flat, np.nan)
             if held.any():
                 qt = np.ascontiguousarray(flat[held].T)
-                jac = self.chain.jacobian(*self.chain.screws(qt), self.pose).transpose(2, 0, 1)
+                jac = self.chain.jacobian(*self.chain.frames(qt), self.pose).transpose(2, 0, 1)
                 _, sv, vt = np.linalg.svd(jac)
                 near = sv[:, -1] < _FOLD_RATIO * sv[:, 0]
                 direction[np.nonzero(held)[0][near]] = vt[near, -1]
@@ -347,19 +441,30 @@ class BranchSolver:
             moves += [base + a * along for a in _FOLD_STEPS_RAD]
         return np.concatenate(moves, axis=1)
 
-    def _turn_closure(self, table: _Table, targets: newton.Targets, idx: IntArray) -> None:
+    def _turn_closure(
+        self,
+        table: _Table,
+        targets: newton.Targets,
+        idx: IntArray,
+        opts: newton.Options = _STARTS,
+    ) -> None:
         """Restart from moves around every held solution while slots stay free."""
         for _ in range(_TURN_ROUNDS):
-            idx = idx[table.counts(idx) < self.k]
+            idx = idx[table.short(idx)]
             if not idx.size:
                 return
             before = table.counts(idx)
-            q, ok = self._run(targets, idx, self._moves(table.q[idx]), seeded=False)
+            q, ok = self._runs(targets, [(idx, self._moves(table.q[idx]), opts)])[0]
             self._offer_starts(table, idx, q, ok)
             idx = idx[table.counts(idx) > before]
 
     def _multistart(
-        self, table: _Table, targets: newton.Targets, idx: IntArray, closure: bool = True
+        self,
+        table: _Table,
+        targets: newton.Targets,
+        idx: IntArray,
+        closure: bool = True,
+        opts: newton.Options = _STARTS,
     ) -> None:
         """Multi-start, then (``closure``) the closure where it found something new (a
         target whose held solutions the multi-start only repeats is taken as complete).
@@ -370,7 +475,7 @@ class BranchSolver:
         if not idx.size:
             return
         before = table.counts(idx)
-        q, ok = self._candidates(targets, idx)
+        q, ok = self._runs(targets, [(idx, self._halton(idx), opts)])[0]
         self._offer_starts(table, idx, q, ok)
         if closure:
             self._turn_closure(table, targets, idx[table.counts(idx) > before])
@@ -388,6 +493,15 @@ class BranchSolver:
         Returns the continued solutions ``(t, c, dof)`` and validity ``(t, c)``, column
         ``j < k`` coming from the first parent's slot ``j``.
         """
+        starts, pref = self._continuation(table, child, parents)
+        q, ok = self._run(targets, child, starts, seeded=True)
+        self._offer(table, child, q, ok, pref, fresh=True)
+        return q, ok
+
+    def _continuation(
+        self, table: _Table, child: IntArray, parents: list[IntArray]
+    ) -> tuple[FloatArray, IntArray]:
+        """The starts ``(t, c, dof)`` and preferred slots of ``_continue``."""
         first = table.q[parents[0]]
         wanted = [~table.occupied[child] | table.fresh[parents[0]]]
         cands = [first]
@@ -399,10 +513,8 @@ class BranchSolver:
             wanted.append(~table.occupied[child] | table.fresh[parents[1]])
         starts = np.concatenate(cands, axis=1)
         starts[~np.concatenate(wanted, axis=1)] = np.nan
-        pref = np.tile(np.arange(self.k), (child.size, len(cands)))
-        q, ok = self._run(targets, child, starts, seeded=True)
-        self._offer(table, child, q, ok, pref, fresh=True)
-        return q, ok
+        starts[table.capacity[child] == 0] = np.nan
+        return starts, np.tile(np.arange(self.k), (child.size, len(cands)))
 
     def _walk_anchors(
         self, table: _Table, targets: newton.Targets, anchors: IntArray, need: IntArray
@@ -458,12 +570,12 @@ class BranchSolver:
             fewer = np.zeros(c.size, dtype=bool)
             fewer[:-1] |= c[:-1] < c[1:]
             fewer[1:] |= c[1:] < c[:-1]
-            short = fewer & (c < self.k)
+            short = fewer & (c < table.capacity[anchors])
             if not short.any():
                 return
             pos = np.nonzero(short)[0]
             before = c[pos]
-            self._turn_closure(table, targets, anchors[pos])
+            self._turn_closure(table, targets, anchors[pos], _PROBE)
             pos = pos[table.counts(anchors[pos]) > before]
             if not pos.size:
                 return
@@ -478,7 +590,7 @@ class BranchSolver:
         n = table.q.shape[0]
         every = self.settings.multistart_every
         anchors = np.unique(np.r_[np.arange(0, n, every), n - 1])
-        need = anchors[table.counts(anchors) < self.k]
+        need = anchors[table.short(anchors)]
         if need.size and self.settings.spacing_rad is not None:
             self._walk_anchors(table, targets, anchors, need)
         elif need.size:
@@ -490,11 +602,117 @@ class BranchSolver:
             if not left.size:
                 break
             mid = (left + right) // 2
-            self._continue(table, targets, mid, [left, right])
-            # a sample is refilled wherever it is short; a finite set where a branch may
-            # begin or end between the two neighbours
-            short = table.counts(mid) < self.k
             if self.settings.spacing_rad is None:
-                short &= table.counts(left) != table.counts(right)
-            self._multistart(table, targets, mid[short], closure=False)
+                self._bisect(table, targets, left, mid, right)
+            else:  # a sample is refilled wherever it is short
+                self._continue(table, targets, mid, [left, right])
+                self._multistart(table, targets, mid[table.short(mid)], closure=False)
             left, right = np.r_[left, mid], np.r_[mid, right]
+
+    def _bisect(
+        self, table: _Table, targets: newton.Targets, left: IntArray, mid: IntArray, right: IntArray
+    ) -> None:
+        """Midpoints of a finite set: continued from both neighbours and, where these hold
+        different numbers of solutions (a branch begins or ends in between), probed, in
+        one batch; the probe is offered where the continuation left slots free."""
+        starts, pref = self._continuation(table, mid, [left, right])
+        probe = mid[(table.counts(left) != table.counts(right)) & (table.capacity[mid] > 0)]
+        (q, ok), (qp, okp) = self._runs(
+            targets, [(mid, starts, _SEEDED), (probe, self._halton(probe), _PROBE)]
+        )
+        self._offer(table, mid, q, ok, pref, fresh=True)
+        short = table.short(probe)
+        self._offer_starts(table, probe[short], qp[short], okp[short])
+
+    # --------------------------------------------------------------------- warm case
+
+    def _warm(self, table: _Table, targets: newton.Targets, seeds: FloatArray) -> None:
+        """Path-ordered targets of a finite set, with the solutions at a nearby base as
+        seeds (see the module docstring). One batch: the seeds, the probes, and, for the
+        targets with fewer seeds than slots, their neighbours' seeds. Targets whose seeds
+        fail or jump then pull their neighbours' solutions and are probed, in the first
+        sweep; when they are many, the seeds came from afar and the full path search runs
+        instead."""
+        n, s, _ = seeds.shape
+        live = np.nonzero(table.capacity > 0)[0]
+        given = ~np.isnan(seeds[live]).any(axis=2)
+        held = given.sum(axis=1)
+        anchor = np.zeros(n, dtype=bool)
+        anchor[np.r_[np.arange(0, n, self.settings.multistart_every), n - 1]] = True
+        probed = ((held < self.k) & anchor[live]) | (held == 0)
+        probe, short = live[probed], live[held < self.k]
+        seeded = np.asarray(~np.isnan(seeds).any(axis=2))
+        (q, ok), (qp, okp), (qc, okc) = self._runs(
+            targets,
+            [
+                (live, seeds[live], _NEARBY),
+                (probe, self._halton(probe), _PROBE),
+                (short, self._from_neighbours(seeds, seeded, short), _NEARBY),
+            ],
+        )
+        self._offer(table, live, q, ok, self._seed_slots(live.size, s), fresh=False)
+        with np.errstate(invalid="ignore"):
+            jumped = (given & ~(ok & (self.gap(q, seeds[live]) <= _FAR_APART_RAD))).any(axis=1)
+        if 4 * int(jumped.sum()) > int((held > 0).sum()):
+            self._path(table, targets, align=False)
+            return
+        self._offer(table, short, qc, okc, self._neighbour_slots(short.size), fresh=True)
+        self._offer_starts(table, probe, qp, okp)
+        new, pull = table.fresh.copy(), live[jumped]
+        for _ in range(n):
+            new = self._sweep(table, targets, new, pull)
+            pull = pull[:0]
+            if not new.any():
+                return
+
+    def _halton(self, idx: IntArray) -> FloatArray:
+        """The multi-start set for each of the targets ``idx``: ``(t, S, dof)``."""
+        return np.broadcast_to(self.starts, (idx.size, *self.starts.shape))
+
+    def _from_neighbours(self, q: FloatArray, use: BoolArray, child: IntArray) -> FloatArray:
+        """Starts ``(t, 2k, dof)`` for targets ``child`` from the slots ``use`` ``(n, k)`` of
+        ``q`` ``(n, k, dof)`` at the previous and the next target (at the ends, the one
+        neighbour); the next one's slot only where it differs from the previous one's."""
+        n = q.shape[0]
+        left = np.where(child > 0, child - 1, child + 1)
+        right = np.where(child < n - 1, child + 1, child - 1)
+        first = np.where(use[left][..., None], q[left], np.nan)
+        second = np.where(use[right][..., None], q[right], np.nan)
+        with np.errstate(invalid="ignore"):
+            second[self.gap(q[left], second) <= _FAR_APART_RAD] = np.nan
+        return np.concatenate([first, second], axis=1)
+
+    def _neighbour_slots(self, t: int) -> IntArray:
+        return np.tile(np.r_[np.arange(self.k), np.arange(self.k)], (t, 1))
+
+    def _sweep(
+        self, table: _Table, targets: newton.Targets, new: BoolArray, pull: IntArray
+    ) -> BoolArray:
+        """Continue the ``new`` ``(n, k)`` solutions into the neighbours with free slots
+        (each preferring its slot: slots need not follow the path when the seeds come from
+        afar); the targets ``pull`` take every solution of their neighbours and are probed,
+        in the same batch. Returns the solutions this found."""
+        n = new.shape[0]
+        near = np.zeros(n, dtype=bool)
+        has = np.asarray(new.any(axis=1))
+        near[1:] |= has[:-1]
+        near[:-1] |= has[1:]
+        near[pull] = True
+        child = np.nonzero(near & table.short())[0]
+        probe = pull[table.short(pull)]
+        if not child.size:
+            return np.zeros_like(new)
+        use = new.copy()
+        around = np.r_[pull - 1, pull + 1].clip(0, n - 1)
+        use[around] |= table.occupied[around]
+        before = table.occupied.copy()
+        (q, ok), (qp, okp) = self._runs(
+            targets,
+            [
+                (child, self._from_neighbours(table.q, use, child), _NEARBY),
+                (probe, self._halton(probe), _PROBE),
+            ],
+        )
+        self._offer(table, child, q, ok, self._neighbour_slots(child.size), fresh=True)
+        self._offer_starts(table, probe, qp, okp)
+        return table.occupied & ~before

@@ -127,62 +127,42 @@ class SerialChain:
         Returns
         -------
         tuple
-            ``Z`` of shape ``(n, 4, 3, m)`` (frame ``Z_i`` in A: its z axis is joint
-            ``i``'s axis, its origin lies on that axis) and the tool frame ``(4, 3, m)``.
+            ``Z`` of shape ``(n, 4, 3, m)`` (frame ``Z_i`` in A: its z axis ``Z[i, 2]`` is
+            joint ``i``'s axis, its origin ``Z[i, 3]`` lies on that axis) and the tool
+            frame ``(4, 3, m)``.
         """
-        out = np.empty((q.shape[0], 4, 3, q.shape[1]))
-        tool = self._walk(q, out)
-        return out, tool
-
-    def screws(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Joint axes ``(3, n, m)``, joint origins ``(3, n, m)`` and the tool frame
-        ``(4, 3, m)``, in A, for ``q`` ``(n, m)``: what the Jacobian needs, in its layout."""
-        axes = np.empty((3, *q.shape))
-        origins = np.empty((3, *q.shape))
-        tool = self._walk(q, None, axes, origins)
-        return axes, origins, tool
-
-    def _walk(
-        self,
-        q: FloatArray,
-        frames: FloatArray | None,
-        axes: FloatArray | None = None,
-        origins: FloatArray | None = None,
-    ) -> FloatArray:
         n, m = q.shape
+        out = np.empty((n, 4, 3, m))
         left = self._left
-        cur, spare = np.empty((4, 3, m)), np.empty((4, 3, m))
-        cur[...] = self.constants[0, :3].T[:, :, None]
         cos, sin = np.cos(q), np.sin(q)
-        xs, ys = np.empty((3, m)), np.empty((3, m))
         for i in range(n):
+            cur = out[i]
             if i:
-                np.matmul(left[i], cur.reshape(4, 3 * m), out=spare.reshape(4, 3 * m))
-                cur, spare = spare, cur
+                np.matmul(left[i], out[i - 1].reshape(4, 3 * m), out=cur.reshape(4, 3 * m))
+            else:
+                cur[...] = self.constants[0, :3].T[:, :, None]
             if self.kinds[i] is JointKind.PRISMATIC:
                 cur[3] += cur[2] * q[i]
-            else:
-                np.multiply(cur[0], sin[i], out=xs)
-                np.multiply(cur[1], sin[i], out=ys)
-                cur[0] *= cos[i]
-                cur[0] += ys
-                cur[1] *= cos[i]
-                cur[1] -= xs
-            if frames is not None:
-                frames[i] = cur
-            if axes is not None and origins is not None:
-                axes[:, i] = cur[2]
-                origins[:, i] = cur[3]
-        return (left[n] @ cur.reshape(4, 3 * m)).reshape(4, 3, m)
+            else:  # (x, y) <- (x cos + y sin, y cos - x sin)
+                turned = cur[:2] * sin[i]
+                cur[:2] *= cos[i]
+                cur[0] += turned[1]
+                cur[1] -= turned[0]
+        tool = (left[n] @ out[n - 1].reshape(4, 3 * m)).reshape(4, 3, m)
+        return out, tool
 
     @functools.cached_property
     def _left(self) -> FloatArray:
         """``C_i^T``: the right product ``F C`` of a column-major frame is ``C^T F``."""
         return np.ascontiguousarray(self.constants.transpose(0, 2, 1))
 
+    @functools.cached_property
+    def _prismatic(self) -> list[int]:
+        return [i for i, k in enumerate(self.kinds) if k is JointKind.PRISMATIC]
+
     def forward(self, q: FloatArray) -> FloatArray:
         """Tool poses ``(m, 4, 4)`` in A for joint vectors ``(m, n)``."""
-        return _homogeneous(self._walk(np.ascontiguousarray(q.T), None))
+        return _homogeneous(self.frames(np.ascontiguousarray(q.T))[1])
 
     def link_frames(self, q: FloatArray) -> FloatArray:
         """``(m, n + 1, 4, 4)``: A itself, then the z-turned joint frames ``Z_1 .. Z_n``."""
@@ -195,16 +175,18 @@ class SerialChain:
         return out
 
     def jacobian(
-        self, axes: FloatArray, origins: FloatArray, tool: FloatArray, pose: bool
+        self, frames: FloatArray, tool: FloatArray, pose: bool, out: FloatArray | None = None
     ) -> FloatArray:
         """Geometric Jacobian of the tool point in the axes of A.
 
         Parameters
         ----------
-        axes, origins, tool:
-            From ``screws``.
+        frames, tool:
+            From ``frames``.
         pose:
             Include the angular rows.
+        out:
+            Optional ``(d, n, m)`` array to write into.
 
         Returns
         -------
@@ -212,19 +194,19 @@ class SerialChain:
             ``(d, n, m)`` with ``d = 6`` (linear velocity of the tool point in m/s per unit
             joint rate, then angular velocity in rad/s) or ``d = 3`` (linear rows only).
         """
-        arm = tool[3][:, None, :] - origins
-        d = 6 if pose else 3
-        jac = np.empty((d, *axes.shape[1:]))
-        jac[0] = axes[1] * arm[2] - axes[2] * arm[1]
-        jac[1] = axes[2] * arm[0] - axes[0] * arm[2]
-        jac[2] = axes[0] * arm[1] - axes[1] * arm[0]
+        n, _, _, m = frames.shape
+        axes = frames[:, 2]
+        arm = tool[3] - frames[:, 3]  # (n, 3, m)
+        jac = np.empty((6 if pose else 3, n, m)) if out is None else out
+        for r, (a, b) in enumerate(((1, 2), (2, 0), (0, 1))):
+            np.multiply(axes[:, a], arm[:, b], out=jac[r])
+            jac[r] -= axes[:, b] * arm[:, a]
         if pose:
-            jac[3:] = axes
-        for i, kind in enumerate(self.kinds):
-            if kind is JointKind.PRISMATIC:
-                jac[:3, i] = axes[:, i]
-                if pose:
-                    jac[3:, i] = 0.0
+            jac[3:] = axes.transpose(1, 0, 2)
+        for i in self._prismatic:
+            jac[:3, i] = axes[i]
+            if pose:
+                jac[3:, i] = 0.0
         return jac
 
 

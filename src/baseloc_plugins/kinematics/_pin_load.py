@@ -7,7 +7,7 @@ collision shapes ride on the nearest chain joint above it, placed once by Pinocc
 forward kinematics of that lock configuration (what ``pin.buildReducedModel`` does, done
 here directly because that function rejects URDFs where a joint and a link share a name,
 as so100's ``gripper``). Loaded arms are cached by file paths, modification times and tool
-frame, so repeated ``setup()`` calls parse each file once.
+frame, so repeated ``setup()`` calls parse each file (and bound the reach) once.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import numpy as np
 from baseloc_core.errors import ConfigError
 from baseloc_core.types import FloatArray, LinkShape, RobotGeometry, ShapeKind, UrdfDescription
 from baseloc_plugins.kinematics._pin_chain import JointKind, SerialChain, z_onto
+from baseloc_plugins.kinematics._pin_reach import Workspace, workspace
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,12 @@ class LoadedArm:
     geometry: RobotGeometry
     description: UrdfDescription
     locked_joints: tuple[str, ...]
+
+    @functools.cached_property
+    def workspace(self) -> Workspace | None:
+        """The certified reach spheres of the chain (``None`` with a prismatic joint),
+        computed on first use and kept with the cached arm."""
+        return workspace(self.chain)
 
 
 def load_arm(

@@ -16,7 +16,14 @@ once with numpy, the batch on the last axis. One iteration:
 
 A problem stops when both errors are below ``tol`` (converged), when ``lambda`` exceeds
 ``_LAMBDA_MAX`` (stalled) or after ``max_iter`` iterations. The small dense systems are
-solved by an unrolled Cholesky factorisation over the batch.
+solved by Gaussian elimination without pivoting (the matrix is symmetric positive
+definite), one numpy operation per pivot over the whole batch.
+
+Every number of a problem comes from elementwise operations and sums over the small axes
+in a fixed order, so a problem gets bit for bit the same result whatever the batch around
+it. The state of the batch is two ``(rows, m)`` arrays (``_Layout``): accepting the
+improved problems is one masked copy (none when all improve), and dropping the finished
+ones two ``compress``.
 """
 
 from __future__ import annotations
@@ -30,8 +37,10 @@ from baseloc_plugins.kinematics._pin_chain import TWO_PI, SerialChain
 
 _LAMBDA_MIN = 1e-12
 _LAMBDA_MAX = 1e6
-_SMALL_BATCH = 1024  # below this many problems, fewer and larger numpy calls are faster
+_SMALL_BATCH = 512  # above this many problems, temporaries of the Gram matrix outgrow caches
 _NEAR_PI_SIN = 1e-3  # below this sin(angle), with cos < 0, the log uses the symmetric part
+_ROLL_A = [1, 2, 0]  # component c -> c + 1 (mod 3), for cross products by rows
+_ROLL_B = [2, 0, 1]  # component c -> c + 2 (mod 3)
 
 
 @dataclass(frozen=True)
@@ -47,13 +56,17 @@ class Targets:
         return Targets(self.points[:, idx], cols)
 
 
-def rotation_error(target: FloatArray, current: FloatArray) -> tuple[FloatArray, FloatArray]:
+def rotation_error(
+    target: FloatArray, current: FloatArray, out: FloatArray | None = None
+) -> tuple[FloatArray, FloatArray]:
     """Rotation vector ``log(R* R^T)`` and its angle, from column-major rotations.
 
     Parameters
     ----------
     target, current:
         ``(3, 3, m)`` columns of ``R*`` and ``R`` (``x[j]`` is column j, shape ``(3, m)``).
+    out:
+        Optional ``(3, m)`` array for the rotation vector.
 
     Returns
     -------
@@ -62,16 +75,12 @@ def rotation_error(target: FloatArray, current: FloatArray) -> tuple[FloatArray,
     """
     # With M = R* R^T: vee(M - M^T) = sum_j R[:, j] x R*[:, j], trace(M) = sum_j R[:, j].R*[:, j]
     r, t = current, target
-    v = np.zeros_like(r[0])
-    v[0] = (r[:, 1] * t[:, 2] - r[:, 2] * t[:, 1]).sum(0)
-    v[1] = (r[:, 2] * t[:, 0] - r[:, 0] * t[:, 2]).sum(0)
-    v[2] = (r[:, 0] * t[:, 1] - r[:, 1] * t[:, 0]).sum(0)
-    cos = 0.5 * ((r * t).sum((0, 1)) - 1.0)
-    sin = 0.5 * np.sqrt((v * v).sum(0))
+    v = (r[:, _ROLL_A] * t[:, _ROLL_B] - r[:, _ROLL_B] * t[:, _ROLL_A]).sum(axis=0)
+    cos = 0.5 * ((r * t).sum(axis=0).sum(axis=0) - 1.0)  # 3 + 3 terms, in a fixed order
+    sin = 0.5 * np.sqrt((v * v).sum(axis=0))
     angle = np.arctan2(sin, cos)
-    small = sin < 1e-8
-    factor = np.where(small, 0.5 + angle * angle / 12.0, angle / (2.0 * np.where(small, 1.0, sin)))
-    omega = v * factor
+    # angle / (2 sin) -> 1/2 as the angle -> 0; v = 0 exactly gives omega = 0
+    omega = np.multiply(v, 0.5 * angle / np.maximum(sin, 1e-300), out=out)
     near_pi = (cos < 0.0) & (sin < _NEAR_PI_SIN)
     if near_pi.any():
         omega[:, near_pi] = _log_near_pi(
@@ -95,102 +104,91 @@ def _log_near_pi(
     return np.asarray(axis * angle)
 
 
-def residual(targets: Targets, tool: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Task residual ``(d, m)``, position error ``(m,)`` (metres) and angle error (radians)."""
-    dp = targets.points - tool[3]
-    pos = np.sqrt((dp * dp).sum(0))
-    if targets.columns is None:
-        return dp, pos, np.zeros_like(pos)
-    omega, angle = rotation_error(targets.columns, tool[:3])
-    return np.concatenate([dp, omega]), pos, angle
+def spd_solve(aug: FloatArray) -> FloatArray:
+    """Solve ``a x = b`` for symmetric positive definite ``a`` ``(d, d, m)``, given as the
+    augmented ``[a | b]`` ``(d, d + 1, m)`` (overwritten); returns ``x`` ``(d, m)``.
 
-
-def spd_solve(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Solve ``a x = b`` for symmetric positive definite ``a`` ``(d, d, m)``, ``b`` ``(d, m)``.
-
-    Cholesky ``a = L L^T`` unrolled over the small dimension, vectorised over the batch.
+    Gaussian elimination without pivoting (stable for such matrices, G. H. Golub and C. F.
+    Van Loan, "Matrix Computations", 4th ed., section 4.2), then back substitution by
+    columns, vectorised over the batch.
     """
-    d = a.shape[0]
-    low: list[list[FloatArray]] = [[] for _ in range(d)]
-    inv: list[FloatArray] = []
-    for j in range(d):
-        acc = a[j, j].copy()
-        for k in range(j):
-            acc -= low[j][k] * low[j][k]
-        inv.append(1.0 / np.sqrt(np.maximum(acc, 1e-300)))
-        for i in range(j + 1, d):
-            acc = a[i, j].copy()
-            for k in range(j):
-                acc -= low[i][k] * low[j][k]
-            low[i].append(acc * inv[j])
-        low[j].append(inv[j])  # placeholder for the diagonal; never read as L[j][j]
-    y: list[FloatArray] = []
-    for i in range(d):
-        acc = b[i].copy()
-        for k in range(i):
-            acc -= low[i][k] * y[k]
-        y.append(acc * inv[i])
-    x: list[FloatArray] = [y[0]] * d
-    for i in reversed(range(d)):
-        acc = y[i].copy()
-        for k in range(i + 1, d):
-            acc -= low[k][i] * x[k]
-        x[i] = acc * inv[i]
-    return np.array(x)
-
-
-def _gram(jac: FloatArray, rows: bool) -> FloatArray:
-    """``J J^T`` (``rows``) or ``J^T J`` for a batch ``(d, n, m)``.
-
-    Plain elementwise products summed in a fixed order: every problem's result is the same
-    whatever the batch around it (``einsum``'s SIMD kernels are not), so a target solved
-    alone gets the very same solutions as in a batch.
-    """
-    if not rows:
-        jac = jac.transpose(1, 0, 2)
-    d, n, m = jac.shape
-    if m <= _SMALL_BATCH:  # the same sums in the same order, in fewer numpy calls
-        return np.asarray((jac[:, None] * jac[None]).sum(axis=2))
-    out = np.empty((d, d, m))
-    for i in range(d):
-        for j in range(i, d):
-            acc = jac[i, 0] * jac[j, 0]
-            for k in range(1, n):
-                acc += jac[i, k] * jac[j, k]
-            out[i, j] = acc
-            out[j, i] = acc
-    return out
-
-
-def _times_transposed(jac: FloatArray, v: FloatArray) -> FloatArray:
-    """``J^T v`` ``(n, m)`` for ``J`` ``(d, n, m)`` and ``v`` ``(d, m)`` (fixed order)."""
-    out = jac[0] * v[0]
-    for i in range(1, jac.shape[0]):
-        out += jac[i] * v[i]
-    return np.asarray(out)
+    d = aug.shape[0]
+    for j in range(d - 1):
+        f = aug[j + 1 :, j] / aug[j, j]
+        aug[j + 1 :, j + 1 :] -= f[:, None] * aug[j, None, j + 1 :]
+    b = aug[:, d]
+    for i in range(d - 1, 0, -1):
+        b[i] /= aug[i, i]
+        b[:i] -= aug[:i, i] * b[i]
+    b[0] /= aug[0, 0]
+    return b
 
 
 def damped_step(jac: FloatArray, e: FloatArray, lam: FloatArray) -> FloatArray:
-    """The Levenberg-Marquardt step ``(n, m)`` for Jacobians ``(d, n, m)`` and residuals."""
-    d, n, _ = jac.shape
-    if n >= d:
-        a = _gram(jac, rows=True)
-        a[np.arange(d), np.arange(d)] += lam
-        return _times_transposed(jac, spd_solve(a, e))
-    a = _gram(jac, rows=False)
-    a[np.arange(n), np.arange(n)] += lam
-    return spd_solve(a, _times_transposed(jac, e))
+    """The Levenberg-Marquardt step ``(n, m)`` for Jacobians ``(d, n, m)`` and residuals.
+
+    The Gram matrix sums at most 7 products per entry (numpy sums 8 or more terms of a
+    lone problem pairwise, of a batch in order).
+    """
+    d, n, m = jac.shape
+    rows = n >= d  # (J J^T + lambda I) y = e, dq = J^T y; else (J^T J + lambda I) dq = J^T e
+    size = d if rows else n
+    aug = np.empty((size, size + 1, m))
+    factors = jac if rows else jac.transpose(1, 0, 2)
+    if m <= _SMALL_BATCH:
+        np.sum(factors[:, None] * factors[None], axis=2, out=aug[:, :size])
+    else:  # the same sums, entry by entry, in cache-sized temporaries
+        for i in range(size):
+            for j in range(i, size):
+                np.sum(factors[i] * factors[j], axis=0, out=aug[i, j])
+                aug[j, i] = aug[i, j]
+    if rows:
+        aug[:, size] = e
+    else:
+        np.sum(jac * e[:, None], axis=0, out=aug[:, size])
+    aug.reshape(size * (size + 1), m)[:: size + 2] += lam
+    x = spd_solve(aug)
+    return np.asarray((jac * x[:, None]).sum(axis=0)) if rows else x
 
 
-def project(
-    q: FloatArray, lower: FloatArray, upper: FloatArray, free: BoolArray, angle: BoolArray
-) -> FloatArray:
-    """Bring ``q`` ``(n, m)`` inside the limits: turn angles by 2 pi if that suffices, else
-    clip. Rows where ``free`` (full-turn angle joints) are left alone."""
-    lo, hi = lower[:, None], upper[:, None]
-    turned = np.where(q > hi, q - TWO_PI, np.where(q < lo, q + TWO_PI, q))
-    q = np.where(angle[:, None] & (turned >= lo) & (turned <= hi), turned, q)
-    return np.where(free[:, None], q, np.clip(q, lo, hi))
+@dataclass(frozen=True)
+class Bounds:
+    """Joint limits as ``project`` uses them: only the limited joints, as ``(r, 1)`` columns.
+
+    Attributes
+    ----------
+    rows:
+        Joints whose range is less than a full turn (or prismatic), in ``q`` order.
+    lower, upper:
+        Their limits, radians (metres for prismatic joints).
+    angle:
+        Which of them are angles (may be turned by 2 pi).
+    """
+
+    rows: np.ndarray
+    lower: FloatArray
+    upper: FloatArray
+    angle: BoolArray
+
+    @classmethod
+    def of(cls, chain: SerialChain) -> Bounds:
+        rows = np.nonzero(~chain.wraps)[0]
+        return cls(
+            rows, chain.lower[rows, None], chain.upper[rows, None], chain.revolute[rows, None]
+        )
+
+
+def project(q: FloatArray, bounds: Bounds) -> FloatArray:
+    """Bring ``q`` ``(n, m)`` inside the limits in place: turn angles by 2 pi if that
+    suffices, else clip; full-turn joints are left alone."""
+    if not bounds.rows.size:
+        return q
+    sub = q[bounds.rows]
+    lo, hi = bounds.lower, bounds.upper
+    turned = np.where(sub > hi, sub - TWO_PI, np.where(sub < lo, sub + TWO_PI, sub))
+    sub = np.where(bounds.angle & (turned >= lo) & (turned <= hi), turned, sub)
+    q[bounds.rows] = np.clip(sub, lo, hi)
+    return q
 
 
 @dataclass
@@ -224,7 +222,52 @@ class Options:
     max_step: float
 
 
-def solve(chain: SerialChain, targets: Targets, q0: FloatArray, opts: Options) -> NewtonResult:
+class _Layout:
+    """Rows of the batch state, in two arrays: what a step replaces (``q``, residual ``e``,
+    ``|e|^2``, position and angle errors, Jacobian), and what it keeps (damping, iteration
+    budget, problem index, the target: point and, in pose mode, the rotation's nine
+    entries by columns)."""
+
+    def __init__(self, n: int, d: int) -> None:
+        self.n, self.d = n, d
+        self.q = slice(0, n)
+        self.e = slice(n, n + d)
+        self.err2, self.pos, self.ang = n + d, n + d + 1, n + d + 2
+        self.jac = slice(n + d + 3, n + d + 3 + d * n)
+        self.step = self.jac.stop
+        self.lam, self.budget, self.ids = 0, 1, 2
+        self.point = slice(3, 6)
+        self.cols = slice(6, 6 + 9 * (d == 6))
+        self.kept = self.cols.stop
+
+
+def _evaluate(
+    chain: SerialChain, lay: _Layout, q: FloatArray, kept: FloatArray, out: FloatArray
+) -> None:
+    """The replaced rows ``out`` for configurations ``q`` ``(n, m)`` and the targets held in
+    the kept rows ``kept``."""
+    frames, tool = chain.frames(q)
+    out[lay.q] = q
+    e = out[lay.e]
+    np.subtract(kept[lay.point], tool[3], out=e[:3])
+    np.sqrt((e[:3] * e[:3]).sum(axis=0), out=out[lay.pos])
+    if lay.d == 6:
+        cols = kept[lay.cols].reshape(3, 3, -1)
+        _, angle = rotation_error(cols, tool[:3], out=e[3:])
+        out[lay.ang] = angle
+    else:
+        out[lay.ang] = 0.0
+    out[lay.err2] = (e * e).sum(axis=0)
+    chain.jacobian(frames, tool, lay.d == 6, out=out[lay.jac].reshape(lay.d, lay.n, -1))
+
+
+def solve(
+    chain: SerialChain,
+    targets: Targets,
+    q0: FloatArray,
+    opts: Options | tuple[Options, ...],
+    group: np.ndarray | None = None,
+) -> NewtonResult:
     """Run damped Newton from every start ``q0`` ``(n, m)`` towards its target.
 
     Parameters
@@ -236,64 +279,61 @@ def solve(chain: SerialChain, targets: Targets, q0: FloatArray, opts: Options) -
     q0:
         Start configurations, radians (metres for prismatic joints).
     opts:
-        Budget, damping, tolerance and trust region.
+        Budget, damping, tolerance and trust region; or several, problem ``i`` following
+        ``opts[group[i]]`` (they must share ``tol`` and ``max_step``), so that runs with
+        different budgets share the iterations of one batch.
+    group:
+        ``(m,)`` index into ``opts`` when it is a tuple.
 
     Returns
     -------
     NewtonResult
         The last accepted configuration of each problem and its errors.
     """
-    pose = targets.columns is not None
-    free, angle = chain.wraps, chain.revolute
-    q = project(q0, chain.lower, chain.upper, free, angle)
-    axes, origins, tool = chain.screws(q)
-    e, pos, ang = residual(targets, tool)
-    jac = chain.jacobian(axes, origins, tool, pose)
-    out_q, out_pos, out_ang = q.copy(), pos.copy(), ang.copy()
-    err2 = (e * e).sum(0)
-    lam = np.full(q.shape[1], opts.lam0)
-    ids = np.arange(q.shape[1])
-    tg = targets
-    tol = opts.tol
-    for _ in range(opts.max_iter):
-        live = ~((pos <= tol) & (ang <= tol)) & (lam <= _LAMBDA_MAX)
+    n, m = q0.shape
+    lay = _Layout(n, 6 if targets.columns is not None else 3)
+    options = opts if isinstance(opts, tuple) else (opts,)
+    which = np.zeros(m, dtype=np.intp) if group is None else group
+    tol, max_step = options[0].tol, options[0].max_step
+    assert all(o.tol == tol and o.max_step == max_step for o in options)
+    bounds = Bounds.of(chain)
+    kept = np.empty((lay.kept, m))
+    kept[lay.lam] = np.array([o.lam0 for o in options])[which]
+    kept[lay.budget] = np.array([o.max_iter for o in options], dtype=float)[which]
+    kept[lay.ids] = np.arange(m)
+    kept[lay.point] = targets.points
+    if targets.columns is not None:
+        kept[lay.cols] = targets.columns.reshape(9, m)
+    state = np.empty((lay.step, m))
+    _evaluate(chain, lay, project(q0.copy(), bounds), kept, state)
+    out = np.empty((n + 2, m))  # q, position error, angle error
+    rows = [*range(n), lay.pos, lay.ang]
+    for it in range(max(o.max_iter for o in options) + 1):
+        live = (state[lay.pos] > tol) | (state[lay.ang] > tol)
+        live &= (kept[lay.lam] <= _LAMBDA_MAX) & (kept[lay.budget] > it)
         if not live.all():
-            out_q[:, ids], out_pos[ids], out_ang[ids] = q, pos, ang
-            ids, q, e, err2, lam, jac = (
-                ids[live],
-                q[:, live],
-                e[:, live],
-                err2[live],
-                lam[live],
-                jac[..., live],
-            )
-            pos, ang = pos[live], ang[live]
-            tg = tg.take(live)
-        if not ids.size:
-            break
-        dq = damped_step(jac, e, lam)
-        big = np.abs(dq).max(0)
-        dq *= np.minimum(1.0, opts.max_step / np.maximum(big, 1e-300))
-        qn = project(q + dq, chain.lower, chain.upper, free, angle)
-        axes, origins, tooln = chain.screws(qn)
-        en, posn, angn = residual(tg, tooln)
-        err2n = (en * en).sum(0)
-        ok = err2n < err2
-        lam = np.where(ok, np.maximum(lam * 0.1, _LAMBDA_MIN), lam * 10.0)
+            done = ~live
+            out[:, kept[lay.ids, done].astype(np.intp)] = state[rows][:, done]
+            state, kept = np.compress(live, state, axis=1), np.compress(live, kept, axis=1)
+            if not state.shape[1]:
+                break
+        mm = state.shape[1]
+        jac = state[lay.jac].reshape(lay.d, n, mm)
+        dq = damped_step(jac, state[lay.e], kept[lay.lam])
+        big = np.abs(dq).max(axis=0)
+        dq *= np.minimum(1.0, max_step / np.maximum(big, 1e-300))
+        dq += state[lay.q]
+        trial = np.empty((lay.step, mm))
+        _evaluate(chain, lay, project(dq, bounds), kept, trial)
+        ok = trial[lay.err2] < state[lay.err2]
         if ok.all():
-            q, e, err2, pos, ang = qn, en, err2n, posn, angn
-            jac = chain.jacobian(axes, origins, tooln, pose)
-        elif ok.any():
-            q = np.where(ok, qn, q)
-            e = np.where(ok, en, e)
-            err2, pos, ang = (
-                np.where(ok, err2n, err2),
-                np.where(ok, posn, pos),
-                np.where(ok, angn, ang),
-            )
-            jac = np.where(ok, chain.jacobian(axes, origins, tooln, pose), jac)
-    out_q[:, ids], out_pos[ids], out_ang[ids] = q, pos, ang
-    return NewtonResult(out_q, out_pos, out_ang)
+            state = trial
+        else:
+            np.copyto(state, trial, where=ok)
+        lam = kept[lay.lam]
+        lam *= np.where(ok, 0.1, 10.0)
+        np.maximum(lam, _LAMBDA_MIN, out=lam)
+    return NewtonResult(out[:n], out[n], out[n + 1])
 
 
 def unit_columns(rotations: FloatArray) -> FloatArray:

@@ -26,13 +26,30 @@ form a continuum, and the slots hold a sample of it: multi-start solutions at le
 neighbour. Such a sample cannot contain every configuration, so the contract check
 ``ik_contains_fk_configuration`` does not apply to redundant arms.
 
+Reach
+-----
+``reach_m`` and the workspace test of ``solve_ik`` are certified by branch and bound
+(``_pin_reach``): no configuration within the joint limits puts the tool point farther
+from the origin of A than ``reach_m``, nor the tool point (pose mode: nor the point of
+the last joint axis nearest the axis before it, which a pose fixes) farther from the
+first joint axis's point nearest the second axis than their radii. Targets outside are
+dropped without a Newton run: they have no solution. A bound exceeds the true farthest
+distance by at most 1 mm when its search finishes within its box budget, and stays a
+bound when it does not. ``reach_m`` is that tight for every shipped arm (where the search
+about the origin of A runs out, Panda and xArm7, the first-axis point's distance plus
+the tool radius is), the spheres too but for the Kinova's tool sphere (9 mm). It costs
+0.02 to 0.1 s of ``setup()``, once per URDF. Chains with a prismatic joint keep the sum
+of link offsets plus travels, and no workspace test.
+
 Speed
 -----
 Along ``path_ordered`` targets a full multi-start runs only every ``multistart_every``
-targets, and nowhere when the caller's ``seeds`` already fill every slot: the framework
-passes the solutions found at the previous base, so most evaluations are one batched
-Newton run from them (about 30-35 ms of one core for 1,000 UR5 pose targets, 8
-branches).
+targets. With the caller's ``seeds`` everywhere (the framework passes the solutions
+found at the previous base), an evaluation is one batched Newton run from the seeds, a
+short multi-start (a *probe*) at anchors with free slots and at unseeded targets, and
+continuation from path neighbours into targets with free slots, in one batch: about
+20 iterations; for 1,000 UR5 pose targets with 8 branches, about 10 ms at the same base
+and 30 ms one centimetre away, on one core.
 """
 
 from __future__ import annotations
@@ -124,7 +141,8 @@ class PinocchioModel(KinematicModel):
             16,
             ge=1,
             description="On path-ordered targets, a full multi-start every this many "
-            "targets (a count); 1 multi-starts every target.",
+            "targets (a count); 1 multi-starts every target. With seeds at every target "
+            "(a warm evaluation) these targets get the shorter probe where slots are free.",
         )
         sample_spacing_rad: float = Field(
             0.5,
@@ -176,8 +194,10 @@ class PinocchioModel(KinematicModel):
         chain = arm.chain
         task_dim = 6 if p.task == "pose" else 3
         redundant = chain.dof > task_dim
+        space = arm.workspace
         self._solver = BranchSolver(
             chain,
+            workspace=space,
             pose=p.task == "pose",
             settings=BranchSettings(
                 max_solutions=p.max_solutions,
@@ -187,7 +207,7 @@ class PinocchioModel(KinematicModel):
                 spacing_rad=p.sample_spacing_rad if redundant else None,
             ),
         )
-        self._reach = chain.reach_bound()
+        self._reach = chain.reach_bound() if space is None else space.reach_m
         self._is_setup = True
 
     def _ready(self) -> SerialChain:
@@ -226,8 +246,9 @@ class PinocchioModel(KinematicModel):
 
     @property
     def reach_m(self) -> float:
-        """Sum of the link offsets along the chain (an upper bound of the tool distance
-        from the origin of A), metres."""
+        """A certified upper bound of the tool point's distance from the origin of A over
+        the joint limits, at most 1 mm above the true farthest distance for every shipped
+        arm (see the module docstring), metres."""
         self._ready()
         return self._reach
 
@@ -270,7 +291,7 @@ class PinocchioModel(KinematicModel):
         """
         chain = self._ready()
         qt = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1, self.dof).T)
-        jac = chain.jacobian(*chain.screws(qt), self._p.task == "pose")
+        jac = chain.jacobian(*chain.frames(qt), self._p.task == "pose")
         return np.ascontiguousarray(jac.transpose(2, 0, 1))
 
     def singularity_sign(self, q: FloatArray) -> np.ndarray:
