@@ -87,13 +87,13 @@ def analytic_case(n_cells: int = 1000) -> EvaluationCase:
 
 def ur5_case(n_cells: int = 1000) -> EvaluationCase:
     """Pinocchio UR5 in pose mode (tool pointing down) + coal with its collision meshes:
-    a 1 m seam on a bench in front of the base, 10 boxes around it."""
+    a 1 m seam on a bench in front of the base (clear of its footprint), 10 boxes around."""
     robot = load_plugin("baseloc.kinematic_models", "pinocchio", {"robot": "ur5", "task": "pose"})
     down = rpy_matrix((math.pi, 0.0, 0.0))
 
     def seam() -> np.ndarray:
         s = np.linspace(0.0, 1.0, 400)
-        return np.column_stack([0.45 + 0.08 * np.sin(3 * s), -0.5 + s, np.full_like(s, 0.9)])
+        return np.column_stack([0.55 + 0.08 * np.sin(3 * s), -0.5 + s, np.full_like(s, 0.9)])
 
     cell = 0.001
     cells = None
@@ -119,7 +119,7 @@ def ur5_case(n_cells: int = 1000) -> EvaluationCase:
             )
         )
     ]
-    bench = BoxObstacle(name="bench", center=(0.55, 0.0, 0.4), size=(0.5, 1.4, 0.8))
+    bench = BoxObstacle(name="bench", center=(0.75, 0.0, 0.4), size=(0.6, 1.4, 0.8))
     collision = load_plugin("baseloc.collision_backends", "coal", {})
     env = Environment(obstacles=[*boxes, bench], floor_collision=True)
     collision.prepare(robot, Footprint(), env)
@@ -200,3 +200,156 @@ def corridor_scenario(length_m: float) -> dict[str, Any]:
         "encoder": {"plugin": "octree", "params": {"cell_size_m": 0.2}},
         "planner": {"first_states_m": [4.5, 4.0, 3.5, 3.0], "alpha_min_m": 3.5, "alpha_max_m": 4.5},
     }
+
+
+def ur5_pinocchio_loop(case: EvaluationCase) -> None:
+    """The work of one ``case.fast`` evaluation at ``case.base``, the way a user would
+    write it without baseloc's batching: a Python loop over cells, starts and
+    configurations, each step one plain Pinocchio call.
+
+    Per cell within ``reach_m`` of the arm base: damped least squares (the fast path's
+    Levenberg-Marquardt: damping, budgets, trust region, stopping tolerance, 1e-9 check,
+    duplicates modulo 2 pi) with ``pin.forwardKinematics``, ``pin.updateFramePlacement``
+    and ``pin.computeFrameJacobian`` from the evaluator's seeds (the solutions at the
+    base it evaluated last, as the fast path gets them), then, where fewer than ``k``
+    solutions are found, from the model's multi-start set; ``pin.computeCollisions`` per
+    solution on the coal backend's own world (arm meshes, obstacles, floor, footprint,
+    the same pairs); the sign of ``det J``; the greedy linking of consecutive cells. The
+    base's footprint test is left out: the loop always does the whole work.
+    """
+    pinocchio_loop_map(case)
+
+
+def pinocchio_loop_map(case: EvaluationCase) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``ur5_pinocchio_loop``'s result: solutions ``(c, k, dof)`` (NaN where none), free
+    flags ``(c, k)`` and links ``(c - 1, k)`` (the next cell's node, -1 where none)."""
+    import pinocchio as pin
+
+    from baseloc_core.capability import joint_step
+    from baseloc_plugins.collision.coal_backend import CoalBackend
+    from baseloc_plugins.kinematics import _pin_branches as branches
+    from baseloc_plugins.kinematics import _pin_newton as newton
+    from baseloc_plugins.kinematics.pinocchio_model import PinocchioModel
+
+    ev = case.fast
+    robot, backend = ev.robot, ev.collision
+    assert isinstance(robot, PinocchioModel) and isinstance(backend, CoalBackend)
+    desc = robot.urdf()
+    model = pin.buildModelFromXML(desc.urdf_xml)
+    data = model.createData()
+    tool = model.getFrameId(desc.tool_frame)
+    slots = [model.joints[model.getJointId(name)].idx_q for name in desc.joint_names]
+    lower, upper = robot.joint_limits
+    wraps, k, dof = ev.wraps, ev.k, ev.dof
+    solver = robot._solver
+    n = case.n_cells
+    pts, rots = ev.targets_in_arm_frame(case.base, 0, n)
+    assert rots is not None
+    seeds = ev._seeds
+
+    def configuration(q: np.ndarray) -> np.ndarray:
+        out = np.array(pin.neutral(model))
+        out[slots] = q
+        return out
+
+    def error(q: np.ndarray, i: int) -> tuple[np.ndarray, float, float]:
+        pin.forwardKinematics(model, data, configuration(q))
+        pin.updateFramePlacement(model, data, tool)
+        placed = data.oMf[tool]
+        dp = pts[i] - placed.translation
+        omega = pin.log3(rots[i] @ placed.rotation.T)
+        return np.r_[dp, omega], float(np.linalg.norm(dp)), float(np.linalg.norm(omega))
+
+    def jacobian(q: np.ndarray) -> np.ndarray:
+        full = pin.computeFrameJacobian(
+            model, data, configuration(q), tool, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        return np.asarray(full[:, slots])
+
+    def project(q: np.ndarray) -> np.ndarray:
+        for j in range(dof):
+            if wraps[j]:
+                continue
+            if not lower[j] <= q[j] <= upper[j]:
+                turned = q[j] - 2 * math.pi if q[j] > upper[j] else q[j] + 2 * math.pi
+                inside = lower[j] <= turned <= upper[j]
+                q[j] = turned if inside else min(max(q[j], lower[j]), upper[j])
+        return q
+
+    def solve(q: np.ndarray, i: int, opts: newton.Options) -> np.ndarray | None:
+        q = project(q.copy())
+        e, pos, ang = error(q, i)
+        jac, err2, lam = jacobian(q), float(e @ e), opts.lam0
+        for _ in range(opts.max_iter):
+            if (pos <= opts.tol and ang <= opts.tol) or lam > 1e6:
+                break
+            dq = jac.T @ np.linalg.solve(jac @ jac.T + lam * np.eye(6), e)
+            dq *= min(1.0, opts.max_step / max(float(np.abs(dq).max()), 1e-300))
+            qn = project(q + dq)
+            en, posn, angn = error(qn, i)
+            if float(en @ en) < err2:
+                q, e, pos, ang, err2 = qn, en, posn, angn, float(en @ en)
+                jac, lam = jacobian(q), max(lam * 0.1, 1e-12)
+            else:
+                lam *= 10.0
+        ok = pos <= branches.VERIFY_TOL and ang <= branches.VERIFY_TOL
+        return q if ok else None
+
+    def add(found: list[np.ndarray], q: np.ndarray | None) -> None:
+        if q is None or len(found) == k:
+            return
+        for held in found:
+            d = np.abs(q - held)
+            d[wraps] = np.abs((d[wraps] + math.pi) % (2 * math.pi) - math.pi)
+            if float(d.max()) < solver.settings.distinct_rad:
+                return
+        found.append(q)
+
+    world = backend._require()
+    geometry = world.robot_geometry.copy()
+    for obstacle in world.obstacle_objects:
+        gid = geometry.addGeometryObject(obstacle)
+        for a in world.arm_ids:
+            geometry.addCollisionPair(pin.CollisionPair(a, gid))
+    world_data, geometry_data = world.model.createData(), pin.GeometryData(geometry)
+
+    q = np.full((n, k, dof), np.nan)
+    free = np.zeros((n, k), dtype=bool)
+    sign = np.zeros((n, k), dtype=np.int8)
+    for i in range(n):
+        if float(np.linalg.norm(pts[i])) > ev.reach:
+            continue
+        found: list[np.ndarray] = []
+        if seeds is not None:
+            for seed in seeds[i]:
+                if not np.isnan(seed).any():
+                    add(found, solve(seed, i, branches._NEARBY))
+        if len(found) < k:
+            for start in solver.starts:
+                add(found, solve(start, i, branches._STARTS))
+        for j, sol in enumerate(found):
+            q[i, j] = sol
+            qw = CoalBackend._configurations(world, sol[None], case.base)[:, 0]
+            hit = pin.computeCollisions(world.model, world_data, geometry, geometry_data, qw, True)
+            free[i, j] = not hit
+            sign[i, j] = int(np.sign(np.linalg.det(jacobian(sol))))
+    # link consecutive cells: closest admissible pairs first, one to one
+    next_node = np.full((max(n - 1, 0), k), -1, dtype=np.int64)
+    for i in range(n - 1):
+        if not ev.consecutive_adjacent[i]:
+            continue
+        pairs = []
+        for a in range(k):
+            for b in range(k):
+                if free[i, a] and free[i + 1, b] and sign[i, a] == sign[i + 1, b]:
+                    step = float(joint_step(q[i, a], q[i + 1, b], wraps))
+                    if step <= ev.step_bound[i]:
+                        pairs.append((step, a, b))
+        taken_a: set[int] = set()
+        taken_b: set[int] = set()
+        for _, a, b in sorted(pairs):
+            if a not in taken_a and b not in taken_b:
+                next_node[i, a] = b
+                taken_a.add(a)
+                taken_b.add(b)
+    return q, free, next_node
