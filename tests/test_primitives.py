@@ -1,12 +1,13 @@
 """The ``primitives`` collision backend: its vectorised kernels against the plain scalar
-references, its pair decisions and ``footprint_free`` against Coal, and ``in_collision``
-end to end on the analytic 3R arm against an independent Coal oracle."""
+references, its pair decisions (narrow phase alone and through the broad phase) and
+``footprint_free`` against Coal, ``in_collision`` end to end on the analytic 3R arm
+against an independent Coal oracle, and the base poses it keeps."""
 
 from __future__ import annotations
 
 import functools
 import math
-from typing import Any
+from typing import Any, cast
 
 import coal
 import numpy as np
@@ -27,7 +28,14 @@ from baseloc_core.environment import (
 from baseloc_core.errors import ConfigError
 from baseloc_core.interfaces import KinematicModel
 from baseloc_core.registry import load_plugin
-from baseloc_core.types import BasePose, FloatArray, ShapeKind, rpy_matrix
+from baseloc_core.types import (
+    BasePose,
+    FloatArray,
+    LinkShape,
+    RobotGeometry,
+    ShapeKind,
+    rpy_matrix,
+)
 from baseloc_plugins.collision import _distance as kernels
 from baseloc_plugins.collision import _distance_reference as ref
 from baseloc_plugins.collision import primitives
@@ -151,6 +159,21 @@ def test_box_kernels_match_reference(cases: list[Any]) -> None:
 
 
 @KERNELS
+@given(st.lists(st.tuples(box_cases(), st.floats(0.0, 1.0)), min_size=1, max_size=6))
+def test_box_slabs_decide_only_what_they_may(cases: list[Any]) -> None:
+    """``beyond`` only when the distance exceeds the reach, ``within`` only when it does
+    not (up to rounding); a segment that enters the box is always ``within``."""
+    a, b, half = (_cols([c[0][i] for c in cases]) for i in range(3))
+    reach = np.array([c[1] for c in cases])
+    beyond, within = kernels.segment_box_slabs((a + b) / 2, (b - a) / 2, half, reach)
+    distance = np.array([ref.segment_box_distance(*c[0]) for c in cases])
+    assert np.all(distance[beyond] > reach[beyond] - TOL)
+    assert np.all(distance[within] <= reach[within] + TOL)
+    assert not np.any(beyond & within)
+    assert np.all(within[kernels.segment_hits_box(a, b, half - TOL)])
+
+
+@KERNELS
 @given(st.lists(cylinder_cases(), min_size=1, max_size=6), st.floats(0.0, 1.0))
 def test_cylinder_kernels_match_reference(cases: list[Any], threshold: float) -> None:
     a, b = _cols([c[0] for c in cases]), _cols([c[1] for c in cases])
@@ -194,6 +217,12 @@ def test_kernels_on_hand_made_cases() -> None:
     assert kernels.segment_box_sq(_cols([[-2, 0, 1]]), _cols([[2, 0, 1]]), 0.5)[0] == 0.25
     # a zero-length segment is a point
     assert kernels.segment_box_sq(_cols([[1, 1, 1]]), _cols([[1, 1, 1]]), 0.5)[0] == 0.75
+    # segments along x beside the unit box: 5 cm off a face, then 3 cm off an edge
+    face, edge, along = _cols([[0, 0.55, 0]]), _cols([[0, 0.53, 0.53]]), _cols([[1, 0, 0]])
+    slabs = kernels.segment_box_slabs
+    assert [v[0] for v in slabs(face, along, 0.5, np.array([0.06]))] == [False, True]
+    assert [v[0] for v in slabs(face, along, 0.5, np.array([0.04]))] == [True, False]
+    assert [v[0] for v in slabs(edge, along, 0.5, np.array([0.05]))] == [False, False]
     # parallel segments 1 m apart, overlapping or not
     assert kernels.segment_segment_sq(z, up, _cols([[1, 0, 1]]), _cols([[1, 0, 5]]))[0] == 1.0
     assert kernels.segment_segment_sq(z, up, _cols([[1, 0, 3]]), _cols([[1, 0, 5]]))[0] == 2.0
@@ -276,20 +305,49 @@ def _coal_query(first: tuple[Any, Any], second: tuple[Any, Any]) -> tuple[bool, 
 
 
 _NARROW = {
-    "box": ("boxes", primitives._boxes),
-    "cylinder": ("cylinders", primitives._cylinders),
-    "sphere": ("spheres", primitives._spheres),
-    "capsule": ("capsules", primitives._capsules),
+    "box": primitives._boxes,
+    "cylinder": primitives._cylinders,
+    "sphere": primitives._spheres,
+    "capsule": primitives._capsules,
 }
 
 
 def _primitives_pair(a: FloatArray, b: FloatArray, radius: float, ob: Any) -> bool:
     """The backend's decision for one link capsule against one obstacle: the narrow phase
     ``in_collision`` runs on every pair its broad phase lets through."""
-    group, narrow = _NARROW[ob.kind]
-    solids = primitives._obstacles(Environment(obstacles=[ob]))[group]
+    solids = primitives._obstacles(Environment(obstacles=[ob]))
     reach = np.array([radius + CONTACT_TOL_M])
-    return bool(narrow(a[:, None], b[:, None], reach, solids, np.zeros(1, dtype=np.int64))[0])
+    centre, half = ((a + b) / 2.0)[:, None], ((b - a) / 2.0)[:, None]
+    collides = _NARROW[ob.kind](centre, half, reach, solids, np.zeros(1, dtype=np.int64))
+    return bool(collides[0])
+
+
+class _OneShape:
+    """A stand-in arm whose one link shape is a given capsule (or sphere) fixed in frame A,
+    with A at the origin of the mobile base: at base pose (0, 0, 0) all frames agree."""
+
+    name = "one shape"
+    dof = 1
+    mount = np.eye(4)
+
+    def __init__(self, a: FloatArray, b: FloatArray, radius: float) -> None:
+        kind = ShapeKind.SPHERE if np.array_equal(a, b) else ShapeKind.CAPSULE
+        shape = LinkShape("link", 0, kind, tuple(a.tolist()), tuple(b.tolist()), radius)
+        self._geometry = RobotGeometry((shape,), base_shapes=(0,))  # no footprint test
+
+    def geometry(self) -> RobotGeometry:
+        return self._geometry
+
+    def link_frames(self, q: FloatArray) -> FloatArray:
+        return np.tile(np.eye(4), (len(q), 1, 1, 1))
+
+
+def _pipeline_pair(a: FloatArray, b: FloatArray, radius: float, ob: Any) -> bool:
+    """The backend's decision for one link capsule against one obstacle through all of
+    ``in_collision``: broad phase, then narrow phase."""
+    env = Environment(obstacles=[ob], floor_collision=False)
+    backend = _backend(cast(KinematicModel, _OneShape(a, b, radius)), env)
+    return bool(backend.in_collision(np.zeros((1, 1)), BasePose(0.0, 0.0))[0])
 
 
 @COAL
@@ -298,6 +356,7 @@ def test_pairs_never_free_where_coal_collides(capsule: Any, ob: Any) -> None:
     a, b, radius = capsule
     hit, distance = _coal_query(_coal_capsule(a, b, radius), _coal_obstacle(ob))
     ours = _primitives_pair(a, b, radius, ob)
+    assert _pipeline_pair(a, b, radius, ob) == ours  # the broad phase culls no contact
     if hit:
         assert ours, f"Coal reports a collision (distance {distance:.3g} m), primitives not"
     if distance > COAL_FREE:
@@ -369,6 +428,7 @@ def test_pairs_near_contact(case: Any) -> None:
     assert gap <= 0.0 or gap > BAND  # outside the band where "collision" is allowed
     ours = _primitives_pair(a, b, radius, ob)
     assert ours == (gap <= 0.0), f"wrong verdict at a clearance of {gap:g} m"
+    assert _pipeline_pair(a, b, radius, ob) == ours
     hit, _ = _coal_query(_coal_capsule(a, b, radius), _coal_obstacle(ob))
     if hit:
         assert ours
@@ -495,12 +555,14 @@ def _agree_with_coal(
     return [bool(v) for v in ours]
 
 
-@pytest.mark.parametrize("margin", [0.0, 0.05])
-def test_in_collision_matches_coal_oracle(margin: float) -> None:
+@pytest.mark.parametrize(
+    ("margin", "rpy"), [(0.0, (0.0, 0.0, 0.0)), (0.05, (0.0, 0.0, 0.0)), (0.02, (0.3, -0.2, 0.7))]
+)
+def test_in_collision_matches_coal_oracle(margin: float, rpy: Point) -> None:
     """Random worlds of every obstacle kind, random bases and configurations, with a
-    pedestal standing in the footprint."""
+    pedestal standing in the footprint, on a level or a tilted mount."""
     rng = np.random.default_rng(17 if margin else 3)
-    robot = _robot(pedestal_m=0.7, mount={"xyz_m": [0.1, 0.0, 1.1]})
+    robot = _robot(pedestal_m=0.7, mount={"xyz_m": [0.1, 0.0, 1.1], "rpy_rad": list(rpy)})
     footprint = Footprint(length_m=1.2, width_m=0.8, height_m=0.6)
     lo, hi = robot.joint_limits
     verdicts = []
@@ -697,6 +759,95 @@ def test_batches_of_other_sizes() -> None:
     assert backend.in_collision(np.zeros((0, 3)), BasePose(0, 0)).shape == (0,)
     with pytest.raises(ValueError, match=r"shape \(m, 3\)"):
         backend.in_collision(np.zeros((4, 2)), BasePose(0, 0))
+
+
+# ------------------------------------------------------------ caches and layouts
+
+
+def test_kept_base_poses_answer_like_a_fresh_backend() -> None:
+    """Placements and footprint verdicts are kept per base pose: whatever was asked before,
+    and after more distinct poses than are kept, every answer is the one of a backend that
+    has seen no other pose."""
+    rng = np.random.default_rng(11)
+    robot = _robot(pedestal_m=0.4)
+    footprint = Footprint(length_m=1.2, width_m=0.8, height_m=0.6)
+    env = _random_world(rng, 10, spread=2.0)
+    backend = _backend(robot, env, footprint)
+    lo, hi = robot.joint_limits
+    q = rng.uniform(lo, hi, (200, 3))
+    poses = [BasePose(*rng.uniform(-2, 2, 3).tolist()) for _ in range(5)]
+    poses += [BasePose(float(x), 0.5) for x in np.linspace(-2, 2, primitives._CACHED_BASES + 3)]
+    order = [0, 1, 0, 2, 1, 0, *range(len(poses)), 3, 4, 0, 1]  # repeats, then evictions
+    hits, free = [], []
+    for i in order:
+        fresh = _backend(robot, env, footprint)
+        hit = backend.in_collision(q, poses[i])
+        np.testing.assert_array_equal(hit, fresh.in_collision(q, poses[i]))
+        assert backend.footprint_free(poses[i]) == fresh.footprint_free(poses[i])
+        hits.append(hit.mean())
+        free.append(backend.footprint_free(poses[i]))
+    assert 0.05 < np.mean(hits) < 0.95 and 0 < sum(free) < len(free)  # a real mix
+    assert backend._placed.cache_info().hits > 0
+    assert backend._footprint_free.cache_info().hits > 0
+
+
+def test_prepare_forgets_kept_base_poses() -> None:
+    """A new environment on the same backend: no answer comes from the one before."""
+    robot = _robot()
+    base = BasePose(1.0, 2.0, 0.5)
+    q = np.array([[0.3, -0.4, 0.8]])
+    tip = tuple(_tool(robot, q[0], base).tolist())
+    clear = Environment(
+        obstacles=[SphereObstacle(center=(30.0, 0.0, 1.0), radius=0.5)], floor_collision=False
+    )
+    blocked = Environment(
+        obstacles=[
+            SphereObstacle(center=tip, radius=0.2),
+            BoxObstacle(center=(1.0, 2.0, 0.2), size=(0.4, 0.4, 0.4)),
+        ],
+        floor_collision=False,
+    )
+    backend = _backend(robot, clear)
+    for env, colliding in ((clear, False), (blocked, True), (clear, False)):
+        backend.prepare(robot, Footprint(), env)
+        assert backend.in_collision(q, base)[0] == colliding
+        assert backend.footprint_free(base) == (not colliding)
+
+
+def test_kept_tables_are_read_only() -> None:
+    backend = _backend(_wenger(), _random_world(np.random.default_rng(5), 5, spread=2.0))
+    placed = backend._placed(BasePose(0.1, 0.2, 0.3))
+    with pytest.raises(ValueError, match="read-only"):
+        placed.limit[0, 0] = 0.0
+    with pytest.raises(ValueError, match="read-only"):
+        placed.solids.centre[0, 0] = 0.0
+
+
+class _BatchLast:
+    """A robot whose ``link_frames`` keeps the batch axis last in memory (a transposed
+    view): the backend must not depend on the layout."""
+
+    def __init__(self, robot: KinematicModel) -> None:
+        self._robot = robot
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._robot, name)
+
+    def link_frames(self, q: FloatArray) -> FloatArray:
+        frames = self._robot.link_frames(q)
+        return np.ascontiguousarray(frames.transpose(1, 2, 3, 0)).transpose(3, 0, 1, 2)
+
+
+def test_frames_in_any_memory_layout() -> None:
+    rng = np.random.default_rng(9)
+    robot = _robot(pedestal_m=0.4, mount={"xyz_m": [0.0, 0.1, 1.0], "rpy_rad": [0.1, 0.0, 0.4]})
+    env = _random_world(rng, 10, spread=3.0)
+    q = rng.uniform(*robot.joint_limits, (300, 3))
+    base = BasePose(0.2, -0.3, 1.0)
+    expected = _backend(robot, env).in_collision(q, base)
+    assert 0.1 < expected.mean() < 0.9
+    batch_last = _backend(cast(KinematicModel, _BatchLast(robot)), env)
+    np.testing.assert_array_equal(batch_last.in_collision(q, base), expected)
 
 
 # ------------------------------------------------------------------ set-up and errors

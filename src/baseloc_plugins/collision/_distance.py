@@ -158,6 +158,53 @@ def segment_hits_box(a: ArrayLike, b: ArrayLike, half: ArrayLike) -> BoolArray:
     return np.asarray(lo <= hi)
 
 
+def segment_box_slabs(
+    c: ArrayLike, v: ArrayLike, half: ArrayLike, reach: ArrayLike
+) -> tuple[BoolArray, BoolArray]:
+    """Decide by slab clipping alone most pairs of segments and boxes ``[-half, half]``
+    against a clearance ``reach`` (N,). The segments are ``c + s v``, ``s`` in [-1, 1]
+    (mid-points ``c`` and half-vectors ``v``, box frame).
+
+    Returns ``(beyond, within)``, each ``(N,)``:
+
+    * ``beyond``: the segment misses the box grown by ``reach`` on every side, which holds
+      every point within ``reach`` of the box, so its distance exceeds ``reach``;
+    * ``within``: the segment meets one of the three boxes grown by ``reach`` along a
+      single axis, which hold only points within ``reach`` of the box, so its distance is
+      at most ``reach``.
+
+    A pair that is neither passes by an edge or a corner of the grown box (or met a
+    non-finite value), and only ``segment_box_sq`` decides it. Liang & Barsky clipping as
+    in ``segment_hits_box``: the slab ``|x_i| <= h_i`` holds the ``s`` between
+    ``-c_i / v_i -+ h_i / |v_i|``, and growing it by ``r`` widens that interval by
+    ``r / |v_i|`` at each end. A coordinate that does not move (``v_i^2 = 0``: zero or
+    too small to square) is divided by ``_TINY`` instead, its slab widened by ``_TINY``:
+    its interval then holds [-1, 1] when it lies in the slab (boundary included) and is far
+    outside [-1, 1] when it does not.
+    """
+    c, v, reach = _f(c), _f(v), _f(reach)
+    still = v * v == 0.0
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        inv = 1.0 / (v + still * _TINY)
+        scale = np.abs(inv)
+        mid = c * inv  # the slab's interval is centred on -mid
+        span = _f(half) * scale + still
+        enter = -mid - span
+        leave = span - mid
+        widen = reach * scale
+        grown_enter, grown_leave = enter - widen, leave + widen
+        beyond = np.maximum(grown_enter.max(axis=0), -1.0) > np.minimum(
+            grown_leave.min(axis=0), 1.0
+        )
+        # the box grown along axis i only: that slab grown, the other two as they are
+        within = np.zeros(c.shape[1:], dtype=bool)
+        for i, j, k in ((0, 1, 2), (1, 0, 2), (2, 0, 1)):
+            lo = np.maximum(np.maximum(grown_enter[i], enter[j]), np.maximum(enter[k], -1.0))
+            hi = np.minimum(np.minimum(grown_leave[i], leave[j]), np.minimum(leave[k], 1.0))
+            within |= lo <= hi
+    return np.asarray(beyond), within
+
+
 def _half_slope(s: FloatArray, a: FloatArray, d: FloatArray, half: FloatArray) -> FloatArray:
     """``g'(s) / 2 = sum_i d_i (p_i - clamp(p_i))`` at parameters ``s`` (see below)."""
     p = a + s * d

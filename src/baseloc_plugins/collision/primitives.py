@@ -2,13 +2,15 @@
 
 Everything is numpy, vectorised over arm configurations x link shapes; the distance
 kernels are in ``_distance`` (their plain scalar references in ``_distance_reference``).
-Internally points are ``(3, n)`` arrays (one contiguous row per coordinate), in the arm
-base frame A: the few obstacles move into A once per query instead of every link point
-moving into the world frame.
+Internally points are ``(3, n)`` arrays (one contiguous row per coordinate) in frame B:
+the arm base frame A's origin with the mobile base's axes (so z is up). The few obstacles
+move into B once per base pose (and stay there for the next queries at that pose) instead
+of every link point moving into the world frame.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
@@ -41,51 +43,79 @@ CONTACT_TOL_M = 1e-9
 up to about 1e-11 m, and rounding here is below 1e-13 m at the scale of tens of metres, so
 with this tolerance the backend never says "free" where Coal says "collision"."""
 
-_BROAD_SLACK_M2 = 1e-9
-"""Slack (m^2) of the bounding-sphere tests ``|c - o|^2 - (rho + rho_o)^2 <= slack``: it
-only lets more pairs through to the exact tests, and absorbs the rounding of the test."""
-
 _CULL_SLACK_M = 1e-6
-"""Inflation (metres) of the culling tests (bounding boxes and balls, the inflated slabs),
-so that rounding cannot cull a pair that touches; the exact kernels decide the pairs it
-lets through."""
+"""Inflation (metres) of every culling test (bounding balls and boxes, inflated slabs), so
+that rounding cannot cull a pair that touches, and deflation of the ball inside a solid
+that decides a sure collision, so that rounding cannot invent one; the exact kernels decide
+the pairs in between. In the ball test ``|c|^2 - 2 c.o <= (rho + 1e-6)^2 - |o|^2`` it
+leaves ``2e-6 rho + 1e-12`` m^2 for a rounding error below ``1e-15 (|c| + |o|)^2``: ample
+for shapes within tens of metres of the arm base."""
 
+_CACHED_BASES = 32
+"""Base poses whose obstacle placements and footprint verdicts are kept: a planner asks
+about the same base many times in a row (``footprint_free``, then ``in_collision`` for
+every stretch of the path)."""
+
+_SPHERE, _CAPSULE, _BOX, _CYLINDER = range(4)
+_CENTRE_AND_DIRECTION = np.array([0, 1, 2, 4, 5, 6])[:, None]  # rows of c and u
 _EMPTY = np.zeros(0, dtype=np.int64)
-_NO_POINTS = np.zeros((3, 0))
 
 
 @dataclass(frozen=True)
 class _Links:
-    """The arm's link shapes as segments (a sphere is a zero-length segment).
+    """The arm's link shapes as segments (a sphere is a zero-length segment), ordered by
+    the frame of ``link_frames`` that carries them.
+
+    Each query computes, per shape and configuration, rows ``c, |c|^2, u, c.u`` in frame B
+    (``_segments``): the segment's mid-point ``c`` and unit direction ``u`` (zero for a
+    sphere), so that the segment is ``c + s l u``, ``s`` in [-1, 1], ``l`` its half-length.
 
     Attributes
     ----------
-    ends:
-        ``(4, 2S)`` homogeneous end points in their link frames, metres: the ``p0`` of
-        every shape, then the ``p1`` of every shape.
-    by_frame:
-        ``(frame, columns of ends)`` for every frame of ``link_frames`` carrying a shape.
-    radius:
-        ``(S,)`` shape radii, metres.
+    blocks:
+        ``(frame, first, weights)``: ``weights`` (8 k, 12) maps the top three rows of the
+        frame's transform ``T`` (flattened row by row) to the rows of shapes ``first ..
+        first + k - 1``: ``c = R [T [p_c, 1]]`` and ``u = R [T [d, 0]]`` for the mid-point
+        ``p_c`` and unit direction ``d`` in the link frame, ``R`` the mount's rotation
+        (rows ``|c|^2`` and ``c.u`` follow).
+    half_length, radius:
+        ``(S,)`` metres.
+    reach:
+        ``(S,)`` radius + margin + ``CONTACT_TOL_M``, metres.
+    ball:
+        ``(S,)`` half-length + reach: the radius of the ball about ``c`` that holds the
+        shape inflated by its reach, metres.
+    height:
+        Height of frame B's origin over the floor, metres; ``None`` when the floor is no
+        obstacle.
     on_base:
         ``(S,)`` True for shapes standing on the mobile base (not checked against it).
     pairs:
-        ``(P, 2)`` self-collision pairs of shape indices.
+        ``(P, 2)`` self-collision pairs of shape indices (in this order of the shapes).
+    pair_limit:
+        ``(P,)`` a pair collides when its segments come within r1 + r2 + margin +
+        ``CONTACT_TOL_M`` of each other, metres.
     """
 
-    ends: FloatArray
-    by_frame: tuple[tuple[int, IntArray], ...]
+    blocks: tuple[tuple[int, int, FloatArray], ...]
+    half_length: FloatArray
     radius: FloatArray
+    reach: FloatArray
+    ball: FloatArray
+    height: float | None
     on_base: BoolArray
     pairs: IntArray
+    pair_limit: FloatArray
 
 
 @dataclass(frozen=True)
 class _Solids:
-    """Obstacles of one kind as arrays; fields a kind does not use are zeros.
+    """Solids as arrays, one row each; fields a kind does not use are zeros.
 
     Attributes
     ----------
+    kind:
+        ``(k,)`` ``_SPHERE``, ``_CAPSULE``, ``_BOX`` or ``_CYLINDER``.
     centre:
         ``(k, 3)`` centres, metres.
     rot:
@@ -100,6 +130,7 @@ class _Solids:
         ``(k,)`` radius of a ball about ``centre`` holding the solid, metres.
     """
 
+    kind: IntArray
     centre: FloatArray
     rot: FloatArray
     half: FloatArray
@@ -109,7 +140,7 @@ class _Solids:
     bound: FloatArray
 
     def __len__(self) -> int:
-        return int(self.centre.shape[0])
+        return int(self.kind.size)
 
     def spread(self) -> FloatArray:
         """``(k, 3)`` half extents of axis-aligned boxes about ``centre`` that hold the
@@ -117,10 +148,16 @@ class _Solids:
         out: FloatArray = np.einsum("kij,kj->ki", np.abs(self.rot), self.half)
         return out + 0.5 * np.abs(self.b - self.a) + self.radius[:, None]
 
+    def inner(self) -> FloatArray:
+        """``(k,)`` radius of a ball about ``centre`` inside the solid, metres."""
+        out: FloatArray = np.maximum(self.half.min(axis=1), self.radius)
+        return out
+
     def moved(self, transform: FloatArray) -> _Solids:
         """The same solids in another frame; ``transform`` is new <- current, (4, 4)."""
         rot, shift = transform[:3, :3], transform[:3, 3]
         return _Solids(
+            kind=self.kind,
             centre=self.centre @ rot.T + shift,
             rot=np.einsum("ij,kjl->kil", rot, self.rot),
             half=self.half,
@@ -130,9 +167,35 @@ class _Solids:
             bound=self.bound,
         )
 
+    def take(self, rows: IntArray) -> _Solids:
+        """The solids ``rows``."""
+        return _Solids(
+            kind=self.kind[rows],
+            centre=self.centre[rows],
+            rot=self.rot[rows],
+            half=self.half[rows],
+            a=self.a[rows],
+            b=self.b[rows],
+            radius=self.radius[rows],
+            bound=self.bound[rows],
+        )
+
+    def joined(self, other: _Solids) -> _Solids:
+        """These solids, then ``other``."""
+        return _Solids(
+            kind=np.concatenate([self.kind, other.kind]),
+            centre=np.concatenate([self.centre, other.centre]),
+            rot=np.concatenate([self.rot, other.rot]),
+            half=np.concatenate([self.half, other.half]),
+            a=np.concatenate([self.a, other.a]),
+            b=np.concatenate([self.b, other.b]),
+            radius=np.concatenate([self.radius, other.radius]),
+            bound=np.concatenate([self.bound, other.bound]),
+        )
+
 
 def _solids(rows: list[dict[str, FloatArray | float]]) -> _Solids:
-    """Stack per-obstacle values (keys of ``_Solids``; missing ones are zeros)."""
+    """Stack per-solid values (keys of ``_Solids``; missing ones are zeros)."""
     k = len(rows)
     shapes = {"centre": (3,), "rot": (3, 3), "half": (3,), "a": (3,), "b": (3,)}
     shapes |= {"radius": (), "bound": ()}
@@ -143,52 +206,64 @@ def _solids(rows: list[dict[str, FloatArray | float]]) -> _Solids:
             if key in row:
                 values[i] = row[key]
         out[key] = values
-    return _Solids(**out)
+    kind = np.array([row["kind"] for row in rows], dtype=np.int64)
+    return _Solids(kind=kind, **out)
+
+
+@dataclass(frozen=True)
+class _Placed:
+    """The solids in frame B for one base pose (the obstacles, then the footprint box), with
+    the broad phase's tables. Read-only: one ``_Placed`` serves every query at its pose.
+
+    Attributes
+    ----------
+    solids:
+        The solids, frame B.
+    low, high:
+        ``(K, 3)`` corners of an axis-aligned box holding each solid (slack included).
+    probe:
+        ``(K, 4)`` rows ``[-2 o, 1]`` for centres ``o``: ``probe @ [c, |c|^2]`` is
+        ``|c - o|^2 - |o|^2``.
+    axial:
+        ``(K, 4)`` rows ``[o, -1]``: ``axial @ [u, c.u]`` is ``(o - c) . u``.
+    limit:
+        ``(K, S)`` ``(ball_s + bound_k + slack)^2 - |o_k|^2``: the bounding balls of shape
+        ``s`` and solid ``k`` may meet where the probe is at most this.
+    reach_limit:
+        ``(K, S)`` ``(reach_s + bound_k + slack)^2 - |o_k|^2``: segment ``s`` may come
+        within reach of solid ``k`` where its squared distance to ``o_k``, less
+        ``|o_k|^2``, is at most this.
+    sure_limit:
+        ``(K, S)`` ``(reach_s + inner_k - slack)^2 - |o_k|^2`` (``-inf`` where that radius
+        is not positive): where that squared distance is at most this, segment ``s`` comes
+        within reach of a ball inside solid ``k``, so it collides.
+    checked:
+        ``(K, S)`` False for the footprint against the shapes standing on it.
+    kinds:
+        The kinds of solid present.
+    """
+
+    solids: _Solids
+    low: FloatArray
+    high: FloatArray
+    probe: FloatArray
+    axial: FloatArray
+    limit: FloatArray
+    reach_limit: FloatArray
+    sure_limit: FloatArray
+    checked: BoolArray
+    kinds: frozenset[int]
 
 
 @dataclass(frozen=True)
 class _World:
-    """What ``prepare`` stores. Obstacles are in the world frame, the footprint in A."""
+    """What ``prepare`` stores: obstacles in the world frame, the footprint box in B."""
 
     links: _Links
-    mount: FloatArray  # M <- A, (4, 4)
-    floor_row: FloatArray | None  # (4,): world height of an A point p is row . [p, 1]
+    base_from_b: FloatArray  # M <- B, (4, 4): a translation to A's origin
+    obstacles: _Solids
     footprint: _Solids
     footprint_body: Footprint
-    boxes: _Solids
-    cylinders: _Solids
-    spheres: _Solids
-    capsules: _Solids
-
-
-@dataclass(frozen=True)
-class _Batch:
-    """The link segments of one query in frame A, flattened shape-major: segment
-    ``n = s * m + i`` is shape ``s`` of configuration ``i`` (``n // m``, ``n % m``).
-
-    Attributes
-    ----------
-    m:
-        Number of configurations.
-    a, b:
-        ``(3, S m)`` segment end points, metres.
-    reach:
-        ``(S,)`` link radius + margin + ``CONTACT_TOL_M`` of each shape, metres.
-    sphere:
-        ``(6, S m)`` rows ``c, rho, |c|^2 - rho^2, 1`` of the segments' bounding balls
-        (centre ``c`` at the mid-point, ``rho`` = half-length + reach).
-    low, high:
-        ``(S, 3)`` per shape, corners of an axis-aligned box holding the shape in every
-        configuration of the batch (reach included), metres.
-    """
-
-    m: int
-    a: FloatArray
-    b: FloatArray
-    reach: FloatArray
-    sphere: FloatArray
-    low: FloatArray
-    high: FloatArray
 
 
 class PrimitivesBackend(CollisionBackend):
@@ -226,20 +301,28 @@ class PrimitivesBackend(CollisionBackend):
     * for ``footprint_free`` against a cylinder, 1.42e-9 m (the cylinder is inflated by
       the tolerance in radius and in length, which reaches sqrt(2) times it at the rims).
 
-    Broad phase (per query)
-    -----------------------
-    1. Obstacles move into the arm base frame A (a handful of transforms, instead of one
-       per link point). An obstacle is skipped for a link shape when their axis-aligned
-       bounding boxes in A (the shape's over every configuration of the batch) are
-       disjoint.
-    2. The bounding balls of all link segments meet those of all remaining obstacles in
-       one matrix product: with ball centres ``c``, ``o`` and radii ``rho``, ``rho_o``,
-       ``[c, rho, |c|^2 - rho^2, 1] . [-2 o, -2 rho_o, 1, |o|^2 - rho_o^2]`` is
-       ``|c - o|^2 - (rho + rho_o)^2``. Then the segment itself must come within reach
-       of the obstacle's ball. Configurations already found colliding are skipped by
-       later obstacle kinds.
-    3. Boxes and cylinders: a segment that misses the solid's box inflated by the reach is
-       free; one that enters the solid collides; only the rest runs the exact kernel.
+    How it is fast
+    --------------
+    1. Per base pose, once: the obstacles and the footprint box move into frame B (A's
+       origin, the mobile base's axes), with their bounding balls and boxes. The last
+       ``_CACHED_BASES`` poses are kept, and so are their ``footprint_free`` verdicts.
+    2. Per query, one matrix product per link frame turns the frames of ``link_frames``
+       into the mid-point ``c`` and direction ``u`` of every segment, and then the
+       shapes' boxes over the batch; the floor test reads the heights off ``c`` and ``u``.
+    3. Broad phase, per link shape: solids whose axis-aligned box misses the shape's are
+       skipped. The bounding balls of the remaining pairs meet in one matrix product:
+       with ball centres ``c``, ``o`` and radii ``rho``, ``rho_o``, ``[-2 o, 1] . [c,
+       |c|^2]`` is ``|c - o|^2 - |o|^2``, compared with ``(rho + rho_o)^2 - |o|^2``. A
+       second product gives ``(o - c) . u``, from which the distance from the segment to
+       the solid's centre follows: the segment itself must come within reach of the
+       solid's ball, and if it comes within reach of a ball inside the solid, it
+       collides.
+    4. Narrow phase, cheapest kind first (spheres, capsules, boxes, cylinders); a
+       configuration found colliding (by the floor, a link pair or an earlier kind) is
+       dropped from the later ones. Boxes: slab clipping decides every segment but those
+       passing by an edge or a corner (``_distance.segment_box_slabs``), which run the
+       exact kernel. Cylinders: a segment that misses the solid's box inflated by the
+       reach is free; one that enters the solid collides; the rest runs the bracket.
     """
 
     name: ClassVar[str] = "primitives"
@@ -275,6 +358,8 @@ class PrimitivesBackend(CollisionBackend):
     ) -> None:
         """Store the robot's link segments, the mount, the footprint and the obstacles.
 
+        Forgets every base pose kept from an earlier ``prepare``.
+
         Raises
         ------
         baseloc_core.errors.ConfigError
@@ -282,23 +367,31 @@ class PrimitivesBackend(CollisionBackend):
             sphere, or a link shape or self-collision pair that refers to nothing.
         """
         mount = np.asarray(robot.mount, dtype=float)
-        box = invert_transform(mount) @ footprint.box_transform(np.eye(4))
+        base_from_b = np.eye(4)
+        base_from_b[:3, 3] = mount[:3, 3]
+        box = invert_transform(base_from_b) @ footprint.box_transform(np.eye(4))
         half = np.array(footprint.size) / 2.0
         fp: dict[str, FloatArray | float] = {
+            "kind": _BOX,
             "centre": box[:3, 3],
             "rot": box[:3, :3],
             "half": half,
             "bound": _norm(half),
         }
-        self._world = _World(
-            links=_links(robot),
-            mount=mount,
-            floor_row=mount[2].copy() if environment.floor_collision else None,
+        height = float(mount[2, 3]) if environment.floor_collision else None
+        world = _World(
+            links=_links(robot, mount[:3, :3], height, self.params.margin_m),
+            base_from_b=base_from_b,
+            obstacles=_obstacles(environment),
             footprint=_solids([fp]),
             footprint_body=footprint,
-            **_obstacles(environment),
         )
+        self._world = world
         self._robot = robot
+        self._placed = functools.lru_cache(maxsize=_CACHED_BASES)(functools.partial(_place, world))
+        self._footprint_free = functools.lru_cache(maxsize=_CACHED_BASES)(
+            functools.partial(_footprint_free, world)
+        )
 
     def _require(self) -> _World:
         world: _World | None = getattr(self, "_world", None)
@@ -328,40 +421,25 @@ class PrimitivesBackend(CollisionBackend):
         ValueError
             When ``q`` is not of shape ``(m, dof)``.
         """
-        world = self._require()
+        links = self._require().links
         q = np.asarray(q, dtype=float)
         dof = self._robot.dof
         if q.ndim != 2 or q.shape[1] != dof:
             raise ValueError(f"q must have shape (m, {dof}), got {q.shape}")
         m = q.shape[0]
-        hit = np.zeros(m, dtype=bool)
-        if m == 0 or world.links.radius.size == 0:
-            return hit
-        batch = _batch(world.links, self._robot.link_frames(q), self.params.margin_m)
-
-        if world.floor_row is not None:
-            row = world.floor_row
-            low = np.minimum(row[:3] @ batch.a, row[:3] @ batch.b) + row[3]
-            hit |= (low.reshape(-1, m) <= batch.reach[:, None]).any(axis=0)
-
-        a_from_w = invert_transform(base.transform() @ world.mount)
-        on_base = np.flatnonzero(world.links.on_base)
-        groups: tuple[tuple[_Solids, _Narrow, IntArray], ...] = (
-            (world.spheres.moved(a_from_w), _spheres, _EMPTY),
-            (world.capsules.moved(a_from_w), _capsules, _EMPTY),
-            (world.footprint, _boxes, on_base),
-            (world.boxes.moved(a_from_w), _boxes, _EMPTY),
-            (world.cylinders.moved(a_from_w), _cylinders, _EMPTY),
-        )
-        for solids, narrow, excluded in groups:
-            seg, obs, a, b = _broad_phase(batch, solids, excluded, hit)
-            if seg.size:
-                shape = seg // m
-                hits = np.flatnonzero(narrow(a, b, batch.reach[shape], solids, obs))
-                hit[seg[hits] - shape[hits] * m] = True
-
-        if world.links.pairs.size:
-            hit |= _self_collisions(world.links, batch, self.params.margin_m, hit)
+        if m == 0 or links.radius.size == 0:
+            return np.zeros(m, dtype=bool)
+        segments = _segments(links, np.asarray(self._robot.link_frames(q), dtype=float))
+        centres = segments[:, 0:3]
+        low = centres.min(axis=2) - links.ball[:, None]  # (S, 3): boxes holding the shapes
+        high = centres.max(axis=2) + links.ball[:, None]  # over the batch
+        hit = _floor_hits(links, segments, low)
+        if links.pairs.size:
+            _self_collisions(links, segments, hit)
+        placed = self._placed(base)
+        shape, solid, config = _broad_phase(links, segments, placed, low, high, hit)
+        if config.size:
+            _narrow_phase(links, segments, placed, shape, solid, config, hit)
         return hit
 
     # ------------------------------------------------------------------- footprint_free
@@ -373,45 +451,8 @@ class PrimitivesBackend(CollisionBackend):
         centred on and yawed with the base pose); touching an obstacle counts as a
         collision. Exact up to rounding.
         """
-        world = self._require()
-        tol = CONTACT_TOL_M
-        body = world.footprint_body.box_transform(base.transform())
-        centre, rot = body[:3, 3], body[:3, :3]
-        half = np.array(world.footprint_body.size) / 2.0
-        boxes, k = world.boxes, len(world.boxes)
-        box_gaps = kernels.boxes_distance_sq(
-            np.repeat(centre[:, None], k, axis=1),
-            np.broadcast_to(rot, (k, 3, 3)),
-            np.repeat(half[:, None], k, axis=1),
-            boxes.centre.T,
-            boxes.rot,
-            boxes.half.T,
-        )
-        body_from_w = invert_transform(body)
-        balls = world.spheres.moved(body_from_w)
-        ball_gaps = kernels.point_box_sq(balls.centre.T, half[:, None])
-        pipes = world.capsules.moved(body_from_w)
-        pipe_gaps = kernels.segment_box_sq(pipes.a.T, pipes.b.T, half[:, None])
-        if (
-            (box_gaps <= tol**2).any()
-            or (ball_gaps <= (balls.radius + tol) ** 2).any()
-            or (pipe_gaps <= (pipes.radius + tol) ** 2).any()
-        ):
-            return False
-        cyl, bound = world.cylinders, _norm(half)
-        for i in range(len(cyl)):
-            if _norm(cyl.centre[i] - centre) > cyl.bound[i] + bound + tol:
-                continue
-            rot_t = cyl.rot[i].T  # world -> cylinder frame
-            if kernels.box_cylinder_overlap(
-                rot_t @ (centre - cyl.centre[i]),
-                rot_t @ rot,
-                half,
-                float(cyl.half[i, 0]) + tol,
-                float(cyl.half[i, 2]) + tol,
-            ):
-                return False
-        return True
+        self._require()
+        return bool(self._footprint_free(base))
 
 
 # ----------------------------------------------------------------------------- preparing
@@ -421,10 +462,11 @@ def _norm(v: FloatArray) -> float:
     return float(np.sqrt(np.dot(v, v)))
 
 
-def _links(robot: KinematicModel) -> _Links:
+def _links(robot: KinematicModel, turn: FloatArray, height: float | None, margin: float) -> _Links:
+    """The link segments of ``robot``, in frame B (turned by ``turn``, the mount's
+    rotation, from A); ``height`` as in ``_Links``."""
     geometry = robot.geometry()
     n_frames = int(robot.link_frames(np.zeros((1, robot.dof))).shape[1])
-    p0, p1 = [], []
     for shape in geometry.shapes:
         if shape.kind not in (ShapeKind.CAPSULE, ShapeKind.SPHERE):
             raise ConfigError(
@@ -437,8 +479,6 @@ def _links(robot: KinematicModel) -> _Links:
                 f"Link shape '{shape.name}' of the {robot.name} model is attached to frame "
                 f"{shape.frame}, but its link_frames gives {n_frames} frames (0..{n_frames - 1})."
             )
-        p0.append(shape.p0)
-        p1.append(shape.p1 if shape.kind == ShapeKind.CAPSULE else shape.p0)
     n = len(geometry.shapes)
     pairs = np.array(geometry.self_collision_pairs, dtype=np.int64).reshape(-1, 2)
     if pairs.size and (pairs.min() < 0 or pairs.max() >= n):
@@ -446,38 +486,62 @@ def _links(robot: KinematicModel) -> _Links:
             f"A self-collision pair of the {robot.name} model refers to a shape index "
             f"outside 0..{n - 1}."
         )
+    order = sorted(range(n), key=lambda i: geometry.shapes[i].frame)
+    shapes = [geometry.shapes[i] for i in order]
+    rank = np.empty(n, dtype=np.int64)
+    rank[order] = np.arange(n)
+    p0 = np.array([s.p0 for s in shapes], dtype=float).reshape(n, 3)
+    p1 = np.array(
+        [s.p1 if s.kind == ShapeKind.CAPSULE else s.p0 for s in shapes], dtype=float
+    ).reshape(n, 3)
+    half_length = np.linalg.norm(p1 - p0, axis=1) / 2.0
+    direction = (p1 - p0) / np.maximum(2.0 * half_length, np.finfo(float).tiny)[:, None]
+    weights = np.zeros((n, 8, 12))
+    for i in range(n):  # R T [p, 1]: the weight of T[k, j] in row r is R[r, k] [p, 1][j]
+        weights[i, 0:3] = np.kron(turn, np.append((p0[i] + p1[i]) / 2.0, 1.0))
+        weights[i, 4:7] = np.kron(turn, np.append(direction[i], 0.0))
+    frame = np.array([s.frame for s in shapes], dtype=np.int64)
+    blocks = []
+    for f in np.unique(frame):
+        mine = np.flatnonzero(frame == f)
+        blocks.append((int(f), int(mine[0]), weights[mine].reshape(-1, 12)))
+    radius = np.array([s.radius for s in shapes], dtype=float)
+    reach = radius + margin + CONTACT_TOL_M
     on_base = np.zeros(n, dtype=bool)
-    on_base[list(geometry.base_shapes)] = True
-    frame = np.array([s.frame for s in geometry.shapes], dtype=np.int64)
-    both = np.concatenate([frame, frame])
-    ends = np.ones((4, 2 * n))
-    ends[:3] = np.array(p0 + p1, dtype=float).reshape(2 * n, 3).T
+    on_base[rank[list(geometry.base_shapes)]] = True
+    pairs = rank[pairs]
     return _Links(
-        ends=ends,
-        by_frame=tuple((int(f), np.flatnonzero(both == f)) for f in np.unique(frame)),
-        radius=np.array([s.radius for s in geometry.shapes], dtype=float),
+        blocks=tuple(blocks),
+        half_length=half_length,
+        radius=radius,
+        reach=reach,
+        ball=half_length + reach,
+        height=height,
         on_base=on_base,
         pairs=pairs,
+        pair_limit=radius[pairs[:, 0]] + radius[pairs[:, 1]] + margin + CONTACT_TOL_M,
     )
 
 
-def _obstacles(environment: Environment) -> dict[str, _Solids]:
-    rows: dict[str, list[dict[str, FloatArray | float]]] = {
-        "boxes": [],
-        "cylinders": [],
-        "spheres": [],
-        "capsules": [],
-    }
+def _obstacles(environment: Environment) -> _Solids:
+    rows: list[dict[str, FloatArray | float]] = []
     for i, ob in enumerate(environment.obstacles):
         if isinstance(ob, BoxObstacle):
             t, half = ob.transform(), np.array(ob.size) / 2.0
-            rows["boxes"].append(
-                {"centre": t[:3, 3], "rot": t[:3, :3], "half": half, "bound": _norm(half)}
+            rows.append(
+                {
+                    "kind": _BOX,
+                    "centre": t[:3, 3],
+                    "rot": t[:3, :3],
+                    "half": half,
+                    "bound": _norm(half),
+                }
             )
         elif isinstance(ob, CylinderObstacle):
             t, h = ob.transform(), ob.length / 2.0
-            rows["cylinders"].append(
+            rows.append(
                 {
+                    "kind": _CYLINDER,
                     "centre": t[:3, 3],
                     "rot": t[:3, :3],
                     "half": np.array([ob.radius, ob.radius, h]),
@@ -486,11 +550,14 @@ def _obstacles(environment: Environment) -> dict[str, _Solids]:
             )
         elif isinstance(ob, SphereObstacle):
             centre = np.array(ob.center, dtype=float)
-            rows["spheres"].append({"centre": centre, "radius": ob.radius, "bound": ob.radius})
+            rows.append(
+                {"kind": _SPHERE, "centre": centre, "radius": ob.radius, "bound": ob.radius}
+            )
         elif isinstance(ob, CapsuleObstacle):
             a, b = np.array(ob.a, dtype=float), np.array(ob.b, dtype=float)
-            rows["capsules"].append(
+            rows.append(
                 {
+                    "kind": _CAPSULE,
                     "centre": (a + b) / 2.0,
                     "a": a,
                     "b": b,
@@ -504,160 +571,221 @@ def _obstacles(environment: Environment) -> dict[str, _Solids]:
                 f"primitives collision backend cannot check (it handles box, cylinder, "
                 f"sphere and capsule obstacles); use 'collision: {{plugin: coal}}' for it."
             )
-    return {kind: _solids(values) for kind, values in rows.items()}
+    return _solids(rows)
+
+
+def _place(world: _World, base: BasePose) -> _Placed:
+    """The obstacles and the footprint in frame B with the base at ``base``."""
+    b_from_w = invert_transform(base.transform() @ world.base_from_b)
+    solids = world.obstacles.moved(b_from_w).joined(world.footprint)
+    links = world.links
+    spread = solids.spread() + _CULL_SLACK_M
+    o = solids.centre
+    checked = np.ones((len(solids), links.radius.size), dtype=bool)
+    checked[-1, links.on_base] = False
+    square = np.einsum("ki,ki->k", o, o)[:, None]
+    bound = solids.bound[:, None] + _CULL_SLACK_M
+    sure = links.reach + (solids.inner()[:, None] - _CULL_SLACK_M)  # (K, S)
+    ones = np.ones((len(solids), 1))
+    placed = _Placed(
+        solids=solids,
+        low=o - spread,
+        high=o + spread,
+        probe=np.hstack([-2.0 * o, ones]),
+        axial=np.hstack([o, -ones]),
+        limit=(links.ball + bound) ** 2 - square,
+        reach_limit=(links.reach + bound) ** 2 - square,
+        sure_limit=np.where(sure > 0.0, sure * sure, -np.inf) - square,
+        checked=checked,
+        kinds=frozenset(solids.kind.tolist()),
+    )
+    for table in (*vars(solids).values(), *vars(placed).values()):
+        if isinstance(table, np.ndarray):
+            table.flags.writeable = False
+    return placed
 
 
 # ----------------------------------------------------------------------------- querying
 
 
-def _batch(links: _Links, frames: FloatArray, margin: float) -> _Batch:
-    """Link segments of configurations whose ``link_frames`` are ``frames`` (m, F, 4, 4)."""
+def _segments(links: _Links, frames: FloatArray) -> FloatArray:
+    """``(S, 8, m)`` rows ``c, |c|^2, u, c.u`` (see ``_Links``) of the link segments of
+    configurations whose ``link_frames`` are ``frames`` (m, F, 4, 4)."""
     m = frames.shape[0]
-    n_shapes = links.radius.size
-    ends = np.empty((3, 2 * n_shapes, m))
-    for frame, cols in links.by_frame:
-        homogeneous = links.ends[:, cols].T.copy()
-        for i in range(3):  # BLAS reads the strided rows of frames in place
-            ends[i, cols] = homogeneous @ frames[:, frame, i, :].T
-    a = ends[:, :n_shapes].reshape(3, -1)
-    b = ends[:, n_shapes:].reshape(3, -1)
-    reach = links.radius + margin + CONTACT_TOL_M
-    sphere = np.empty((6, a.shape[1]))
-    centre = sphere[:3]
-    np.add(a, b, out=centre)
-    centre *= 0.5
-    d = b - a
-    rho = sphere[3]
-    np.sqrt(kernels.dot3(d, d), out=rho)
-    rho *= 0.5
-    rho.reshape(n_shapes, m)[...] += reach[:, None]
-    c2 = kernels.dot3(centre, centre)
-    np.subtract(c2, rho * rho, out=sphere[4])
-    sphere[5] = 1.0
-    low = np.minimum(a, b).reshape(3, n_shapes, m).min(axis=2).T - reach[:, None]
-    high = np.maximum(a, b).reshape(3, n_shapes, m).max(axis=2).T + reach[:, None]
-    return _Batch(m=m, a=a, b=b, reach=reach, sphere=sphere, low=low, high=high)
+    out = np.empty((links.radius.size, 8, m))
+    rows = out.reshape(-1, m)
+    for frame, first, weights in links.blocks:
+        transforms = frames[:, frame, :3, :].transpose(1, 2, 0).reshape(12, m)  # a view
+        np.matmul(weights, transforms, out=rows[8 * first : 8 * first + weights.shape[0]])
+    centre, direction = out[:, 0:3], out[:, 4:7]
+    out[:, 3] = np.einsum("sim,sim->sm", centre, centre)
+    out[:, 7] = np.einsum("sim,sim->sm", centre, direction)
+    return out
+
+
+def _halves(
+    links: _Links, segments: FloatArray, shape: IntArray, config: IntArray
+) -> tuple[FloatArray, FloatArray]:
+    """Mid-points ``c`` and half-vectors ``l u`` (3, n) of shapes ``shape`` (n,) of
+    configurations ``config`` (n,): the segments are ``c -+ l u``."""
+    m = segments.shape[2]
+    rows = segments.reshape(-1).take(8 * m * shape + config + m * _CENTRE_AND_DIRECTION)
+    half = rows[3:]
+    half *= links.half_length[shape]
+    return rows[:3], half
+
+
+def _floor_hits(links: _Links, segments: FloatArray, low: FloatArray) -> BoolArray:
+    """``(m,)`` True where a link shape reaches the floor, ``height`` below frame B.
+
+    Only shapes whose box over the batch (lower corners ``low``, (S, 3)) dips to the floor
+    are checked: the lower end of a segment ``c -+ l u`` is ``l |u_z|`` below its
+    mid-point.
+    """
+    hit = np.zeros(segments.shape[2], dtype=bool)
+    if links.height is None:
+        return hit
+    for s in np.flatnonzero(low[:, 2] + links.height <= _CULL_SLACK_M):
+        lowest = np.abs(segments[s, 6])  # u_z
+        lowest *= -links.half_length[s]
+        lowest += segments[s, 2]  # c_z
+        hit |= lowest <= links.reach[s] - links.height
+    return hit
+
+
+def _self_collisions(links: _Links, segments: FloatArray, hit: BoolArray) -> None:
+    """Mark in ``hit`` the configurations where a self-collision pair collides."""
+    m = segments.shape[2]
+    one, two = links.pairs[:, 0], links.pairs[:, 1]
+    limit = links.pair_limit
+    gap = segments[one, 0:3] - segments[two, 0:3]  # (P, 3, m)
+    far = links.half_length[one] + links.half_length[two] + limit + _CULL_SLACK_M
+    near = np.einsum("pim,pim->pm", gap, gap) <= (far * far)[:, None]
+    near &= ~hit
+    flat = np.flatnonzero(near)
+    if flat.size == 0:
+        return
+    pair = flat // m
+    config = flat - pair * m
+    c1, v1 = _halves(links, segments, one[pair], config)
+    c2, v2 = _halves(links, segments, two[pair], config)
+    d2 = kernels.segment_segment_sq(c1 - v1, c1 + v1, c2 - v2, c2 + v2)
+    hit[config[d2 <= limit[pair] ** 2]] = True
 
 
 def _broad_phase(
-    batch: _Batch, solids: _Solids, excluded: IntArray, hit: BoolArray
-) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
-    """Pairs that may collide: ``(segment, solid, a, b)``, grouped by solid.
+    links: _Links,
+    segments: FloatArray,
+    placed: _Placed,
+    low: FloatArray,
+    high: FloatArray,
+    hit: BoolArray,
+) -> tuple[IntArray, IntArray, IntArray]:
+    """Pairs that may collide, ``(shape, solid, configuration)``, each ``(n,)``; marks in
+    ``hit`` the configurations of the pairs that certainly do.
 
-    A pair passes when the bounding boxes of the solid and of the shape (over the batch)
-    meet, the bounding balls of segment and solid meet, the segment itself comes within reach of
-    the solid's ball, the shape is not ``excluded`` and its configuration is not yet
-    ``hit``. ``a, b`` (3, N) are the end points of the passing segments.
+    A pair may collide when it is checked at all, the solid's bounding box meets the box
+    ``low .. high`` (S, 3) of the shape over the batch, the two bounding balls meet, and
+    the segment comes within reach of the solid's ball: with ``t = (o - c) . u``, the
+    squared distance from ``o`` to the segment ``c -+ l u`` is ``|c - o|^2 - t^2 +
+    max(|t| - l, 0)^2`` (the ball test has computed ``|c - o|^2 - |o|^2``). It certainly
+    does when the segment comes within reach of a ball inside the solid.
     """
-    k, n_shapes, m = len(solids), batch.reach.size, batch.m
-    if k == 0:
-        return _EMPTY, _EMPTY, _NO_POINTS, _NO_POINTS
-    spread = solids.spread() + _CULL_SLACK_M
-    low, high = solids.centre - spread, solids.centre + spread
-    allowed = np.all(
-        (low[:, None, :] <= batch.high[None]) & (high[:, None, :] >= batch.low[None]), axis=2
-    )  # (k, S)
-    allowed[:, excluded] = False
-    near = np.flatnonzero(allowed.any(axis=1))
-    if near.size == 0:
-        return _EMPTY, _EMPTY, _NO_POINTS, _NO_POINTS
-    o, rho = solids.centre[near], solids.bound[near]
-    probe = np.column_stack(
-        [-2.0 * o, -2.0 * rho, np.ones_like(rho), np.sum(o**2, axis=1) - rho**2]
-    )
-    gap = probe @ batch.sphere  # |c - o|^2 - (rho_c + rho_o)^2, (k', S m)
-    blocks = gap.reshape(near.size, n_shapes, m)
-    blocks[~allowed[near]] = np.inf
-    if hit.any():
-        blocks[:, :, hit] = np.inf
-    flat = np.flatnonzero(gap <= _BROAD_SLACK_M2)
-    n = n_shapes * m
-    which = flat // n
-    seg, obs = flat - which * n, near[which]
-    # the segment itself against the solid's bounding ball
-    a, b = batch.a.take(seg, axis=1), batch.b.take(seg, axis=1)
-    limit = batch.reach[seg // m] + solids.bound[obs] + _CULL_SLACK_M
-    d2 = kernels.point_segment_sq(solids.centre.T.take(obs, axis=1), a, b)
-    close = np.flatnonzero(d2 <= limit * limit)
-    return seg[close], obs[close], a.take(close, axis=1), b.take(close, axis=1)
+    m = segments.shape[2]
+    near = (placed.low[:, None] <= high) & (placed.high[:, None] >= low)
+    near = near.all(axis=2) & placed.checked  # (K, S)
+    found: list[tuple[IntArray, IntArray, IntArray]] = []
+    for s in np.flatnonzero(near.any(axis=0)):
+        solids = np.flatnonzero(near[:, s])
+        gap = placed.probe[solids] @ segments[s, 0:4]  # |c - o|^2 - |o|^2, (k, m)
+        flat = np.flatnonzero(gap <= placed.limit[solids, s][:, None])
+        if flat.size == 0:
+            continue
+        which = flat // m
+        t = (placed.axial[solids] @ segments[s, 4:8]).reshape(-1).take(flat)
+        d2 = np.abs(t)
+        d2 -= links.half_length[s]
+        np.maximum(d2, 0.0, out=d2)
+        d2 *= d2
+        t *= t
+        d2 -= t
+        d2 += gap.reshape(-1).take(flat)  # the squared distance to o, less |o|^2
+        sure = d2 <= placed.sure_limit[solids, s].take(which)
+        hit[flat[sure] % m] = True
+        close = np.flatnonzero((d2 <= placed.reach_limit[solids, s].take(which)) & ~sure)
+        found.append((np.full(close.size, s), solids.take(which[close]), flat[close] % m))
+    if not found:
+        return _EMPTY, _EMPTY, _EMPTY
+    shape, solid, config = (np.concatenate(parts) for parts in zip(*found, strict=True))
+    return shape, solid, config
 
 
-def _self_collisions(links: _Links, batch: _Batch, margin: float, hit: BoolArray) -> BoolArray:
-    """``(m,)`` True where a self-collision pair of a configuration not yet hit collides."""
-    m, n_shapes = batch.m, batch.reach.size
-    one, two = links.pairs[:, 0], links.pairs[:, 1]
-    balls = batch.sphere.reshape(6, n_shapes, m)
-    gap = balls[:3, one] - balls[:3, two]  # (3, P, m)
-    limit = links.radius[one] + links.radius[two] + margin + CONTACT_TOL_M  # (P,)
-    spread = balls[3, one] + balls[3, two] + (limit - batch.reach[one] - batch.reach[two])[:, None]
-    near = kernels.dot3(gap, gap) <= spread * spread + _BROAD_SLACK_M2
-    near &= ~hit
-    flat = np.flatnonzero(near)
-    out = np.zeros(m, dtype=bool)
-    if flat.size == 0:
-        return out
-    pair, config = flat // m, flat % m
-    first, second = one[pair] * m + config, two[pair] * m + config
-    d2 = kernels.segment_segment_sq(
-        batch.a.take(first, axis=1),
-        batch.b.take(first, axis=1),
-        batch.a.take(second, axis=1),
-        batch.b.take(second, axis=1),
-    )
-    out[config[d2 <= limit[pair] ** 2]] = True
-    return out
+def _narrow_phase(
+    links: _Links,
+    segments: FloatArray,
+    placed: _Placed,
+    shape: IntArray,
+    solid: IntArray,
+    config: IntArray,
+    hit: BoolArray,
+) -> None:
+    """Mark in ``hit`` the configurations of the candidate pairs that collide, kind by
+    kind, cheapest first, each kind skipping the configurations found colliding before."""
+    kind = placed.solids.kind[solid]
+    for code, narrow in _NARROW:
+        if code not in placed.kinds:
+            continue
+        todo = np.flatnonzero((kind == code) & ~hit[config])
+        if todo.size:
+            mine = shape[todo]
+            centre, half = _halves(links, segments, mine, config[todo])
+            collides = narrow(centre, half, links.reach[mine], placed.solids, solid[todo])
+            hit[config[todo[collides]]] = True
 
 
 # -------------------------------------------------------------------------- narrow phase
 
 _Narrow = Callable[[FloatArray, FloatArray, FloatArray, _Solids, IntArray], BoolArray]
-"""``(a, b, reach, solids, obs) -> (N,) collides`` for segments ``a -> b`` (3, N) in frame A
-with link reach ``(N,)`` against solids ``obs`` (N,), grouped by solid."""
+"""``(c, v, reach, solids, solid) -> (N,) collides`` for segments ``c -+ v`` (3, N) with
+link reach ``(N,)`` against the solids ``solid`` (N,) of ``solids``, all in one frame."""
 
 
 def _local(
-    a: FloatArray, b: FloatArray, solids: _Solids, obs: IntArray
+    c: FloatArray, v: FloatArray, solids: _Solids, solid: IntArray
 ) -> tuple[FloatArray, FloatArray]:
-    """End points ``(3, N)`` of the segments in the frames of their solids."""
-    la, lb = np.empty_like(a), np.empty_like(b)
-    starts = np.flatnonzero(np.diff(obs, prepend=-1))
-    for start, stop in zip(starts, [*starts[1:], obs.size], strict=True):
-        k = obs[start]
-        rot_t, centre = solids.rot[k].T, solids.centre[k, :, None]
-        la[:, start:stop] = rot_t @ (a[:, start:stop] - centre)
-        lb[:, start:stop] = rot_t @ (b[:, start:stop] - centre)
-    return la, lb
+    """Mid-points and half-vectors ``(3, N)`` of the segments in the frames of their
+    solids."""
+    to_local = solids.rot.transpose(2, 1, 0).take(solid, axis=2)  # R^T, (3, 3, N)
+    c = c - solids.centre.T.take(solid, axis=1)
+    local_c: FloatArray = np.einsum("ijn,jn->in", to_local, c)
+    local_v: FloatArray = np.einsum("ijn,jn->in", to_local, v)
+    return local_c, local_v
 
 
 def _boxes(
-    a: FloatArray, b: FloatArray, reach: FloatArray, solids: _Solids, obs: IntArray
+    c: FloatArray, v: FloatArray, reach: FloatArray, solids: _Solids, solid: IntArray
 ) -> BoolArray:
-    a, b = _local(a, b, solids, obs)
-    half = solids.half.T.take(obs, axis=1)
-    out = np.zeros(obs.size, dtype=bool)
-    near = np.flatnonzero(kernels.segment_hits_box(a, b, half + (reach + _CULL_SLACK_M)))
-    if near.size == 0:
-        return out
-    a, b, reach, half = (v.take(near, axis=-1) for v in (a, b, reach, half))
-    hits = kernels.segment_hits_box(a, b, half)
-    todo = np.flatnonzero(~hits)
+    c, v = _local(c, v, solids, solid)
+    half = solids.half.T.take(solid, axis=1)
+    beyond, hits = kernels.segment_box_slabs(c, v, half, reach)
+    todo = np.flatnonzero(~(beyond | hits))  # passing by an edge or a corner
     if todo.size:
-        d2 = kernels.segment_box_sq(*(v.take(todo, axis=1) for v in (a, b, half)))
-        hits[todo] = d2 <= reach[todo] ** 2
-    out[near] = hits
-    return out
+        c, v, half = (x.take(todo, axis=1) for x in (c, v, half))
+        hits[todo] = kernels.segment_box_sq(c - v, c + v, half) <= reach[todo] ** 2
+    return hits
 
 
 def _cylinders(
-    a: FloatArray, b: FloatArray, reach: FloatArray, solids: _Solids, obs: IntArray
+    c: FloatArray, v: FloatArray, reach: FloatArray, solids: _Solids, solid: IntArray
 ) -> BoolArray:
-    a, b = _local(a, b, solids, obs)
-    half = solids.half.T.take(obs, axis=1)
-    out = np.zeros(obs.size, dtype=bool)
+    c, v = _local(c, v, solids, solid)
+    a, b = c - v, c + v
+    half = solids.half.T.take(solid, axis=1)
+    out = np.zeros(solid.size, dtype=bool)
     near = np.flatnonzero(kernels.segment_hits_box(a, b, half + (reach + _CULL_SLACK_M)))
     if near.size == 0:
         return out
-    a, b, reach, half = (v.take(near, axis=-1) for v in (a, b, reach, half))
+    a, b, reach, half = (x.take(near, axis=-1) for x in (a, b, reach, half))
     radius, length = half[0], half[2]
     hits = (
         kernels.segment_hits_cylinder(a, b, radius, length)
@@ -679,19 +807,82 @@ def _cylinders(
 
 
 def _spheres(
-    a: FloatArray, b: FloatArray, reach: FloatArray, solids: _Solids, obs: IntArray
+    c: FloatArray, v: FloatArray, reach: FloatArray, solids: _Solids, solid: IntArray
 ) -> BoolArray:
-    limit = reach + solids.radius[obs]
-    return np.asarray(
-        kernels.point_segment_sq(solids.centre.T.take(obs, axis=1), a, b) <= limit * limit
-    )
+    limit = reach + solids.radius[solid]
+    d2 = kernels.point_segment_sq(solids.centre.T.take(solid, axis=1), c - v, c + v)
+    return np.asarray(d2 <= limit * limit)
 
 
 def _capsules(
-    a: FloatArray, b: FloatArray, reach: FloatArray, solids: _Solids, obs: IntArray
+    c: FloatArray, v: FloatArray, reach: FloatArray, solids: _Solids, solid: IntArray
 ) -> BoolArray:
-    limit = reach + solids.radius[obs]
+    limit = reach + solids.radius[solid]
     d2 = kernels.segment_segment_sq(
-        a, b, solids.a.T.take(obs, axis=1), solids.b.T.take(obs, axis=1)
+        c - v, c + v, solids.a.T.take(solid, axis=1), solids.b.T.take(solid, axis=1)
     )
     return np.asarray(d2 <= limit * limit)
+
+
+_NARROW: tuple[tuple[int, _Narrow], ...] = (
+    (_SPHERE, _spheres),
+    (_CAPSULE, _capsules),
+    (_BOX, _boxes),
+    (_CYLINDER, _cylinders),
+)
+
+
+# ------------------------------------------------------------------------ footprint_free
+
+
+def _footprint_free(world: _World, base: BasePose) -> bool:
+    """Whether the footprint box at ``base`` is clear of every obstacle (world frame).
+
+    Obstacles whose bounding ball misses the body's are skipped; the rest are checked
+    kind by kind, cheapest first, in the body's frame.
+    """
+    tol = CONTACT_TOL_M
+    body = world.footprint_body.box_transform(base.transform())
+    centre = body[:3, 3]
+    half = np.array(world.footprint_body.size) / 2.0
+    obstacles = world.obstacles
+    offset = obstacles.centre - centre
+    reach = obstacles.bound + (_norm(half) + tol + _CULL_SLACK_M)
+    near = obstacles.take(np.flatnonzero(np.einsum("ki,ki->k", offset, offset) <= reach**2))
+    if len(near) == 0:
+        return True
+    local = near.moved(invert_transform(body))
+    balls = local.kind == _SPHERE
+    if balls.any():
+        gaps = kernels.point_box_sq(local.centre[balls].T, half[:, None])
+        if (gaps <= (local.radius[balls] + tol) ** 2).any():
+            return False
+    pipes = local.kind == _CAPSULE
+    if pipes.any():
+        gaps = kernels.segment_box_sq(local.a[pipes].T, local.b[pipes].T, half[:, None])
+        if (gaps <= (local.radius[pipes] + tol) ** 2).any():
+            return False
+    boxes = np.flatnonzero(local.kind == _BOX)
+    if boxes.size:
+        k = boxes.size
+        gaps = kernels.boxes_distance_sq(
+            np.zeros((3, k)),
+            np.broadcast_to(np.eye(3), (k, 3, 3)),
+            np.repeat(half[:, None], k, axis=1),
+            local.centre[boxes].T,
+            local.rot[boxes],
+            local.half[boxes].T,
+        )
+        if (gaps <= tol**2).any():
+            return False
+    for i in np.flatnonzero(local.kind == _CYLINDER):
+        rot_t = local.rot[i].T  # body -> cylinder frame
+        if kernels.box_cylinder_overlap(
+            rot_t @ -local.centre[i],
+            rot_t,
+            half,
+            float(local.half[i, 0]) + tol,
+            float(local.half[i, 2]) + tol,
+        ):
+            return False
+    return True
