@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import importlib
+import os
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 from stevedore import ExtensionManager
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,3 +53,10 @@ def with_testplugins(testplugins_dir: Path) -> Iterator[Path]:
         sys.path.remove(str(testplugins_dir))
         importlib.invalidate_caches()
         ExtensionManager.ENTRY_POINT_CACHE.clear()
+
+
+# Property tests draw the same examples on every run, so CI never fails by chance; run
+# with HYPOTHESIS_PROFILE=explore to search new examples.
+settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
+settings.register_profile("explore", deadline=None, max_examples=2000)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))

@@ -276,7 +276,7 @@ def test_closed_form_kinematics_match_the_reference(convention: str, structure: 
         poses = np.array([reference_forward(dh, qi) for qi in q])
         np.testing.assert_allclose(m.forward(q), poses, atol=1e-12)
         frames = m.link_frames(q)
-        assert frames.flags.c_contiguous
+        assert frames.shape == (len(q), 4, 4, 4)
         reference_frames = [reference_link_frames(dh, qi) for qi in q]
         np.testing.assert_allclose(frames, reference_frames, atol=1e-12)
         # the IK works in frame B (joint frame 1 at q1 = 0) raised by d1 along axis 1

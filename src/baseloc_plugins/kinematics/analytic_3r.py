@@ -706,12 +706,14 @@ class Analytic3R(KinematicModel):
         return out
 
     def link_frames(self, q: FloatArray) -> FloatArray:
-        """``(m, 4, 4, 4)`` frames in A carrying the link shapes: A and joint frames 1-3."""
+        """``(m, 4, 4, 4)`` frames in A carrying the link shapes: A and joint frames 1-3.
+
+        The array is a view with the configurations last in memory (not C-contiguous):
+        consumers that read one matrix entry across all configurations, as collision
+        checking does, then read contiguous rows; a copy would cost more than the rest.
+        """
         self._ready()
-        frames = self._frame_stack(self._as_q(q))
-        out = np.empty((frames.shape[-1], 4, 4, 4))
-        out.transpose(1, 2, 3, 0)[...] = frames
-        return out
+        return self._frame_stack(self._as_q(q)).transpose(3, 0, 1, 2)
 
     def _tool_in_frame2(self, c3: FloatArray, s3: FloatArray) -> _Vectors:
         """The tool point ``f = Rx(alpha2) Tx(a2) Rz(theta3) Tz(d3) tool3`` in Craig's frame
