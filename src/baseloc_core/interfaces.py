@@ -412,6 +412,25 @@ class StageOptimizer(Plugin):
 # ----------------------------------------------------------------------------- executors
 
 
+@dataclass(frozen=True)
+class ExecutorTags:
+    """Where an executor runs jobs.
+
+    Attributes
+    ----------
+    parallel:
+        Jobs may run at the same time (False: one after the other, in the caller).
+    separate_processes:
+        Jobs run in other processes, so arguments and results are pickled.
+    multi_machine:
+        Jobs may run on other machines.
+    """
+
+    parallel: bool = False
+    separate_processes: bool = False
+    multi_machine: bool = False
+
+
 class ExecutorFactory(Plugin):
     """Creates the ``concurrent.futures.Executor`` that runs independent jobs.
 
@@ -420,6 +439,10 @@ class ExecutorFactory(Plugin):
     """
 
     group: ClassVar[str] = "baseloc.executors"
+
+    def tags(self) -> ExecutorTags:
+        """Capability flags of this executor."""
+        return ExecutorTags()
 
     @abc.abstractmethod
     def create(self) -> concurrent.futures.Executor:

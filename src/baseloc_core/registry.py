@@ -36,6 +36,7 @@ from baseloc_core.interfaces import (
     INTERFACES,
     CollisionTags,
     EncoderTags,
+    ExecutorTags,
     KinematicTags,
     OptimizerTags,
     Plugin,
@@ -45,12 +46,12 @@ from baseloc_core.validation import describe
 GROUPS: tuple[str, ...] = tuple(INTERFACES)
 """Every entry-point group baseloc owns."""
 
-_TAG_TYPES: dict[str, type | None] = {
+_TAG_TYPES: dict[str, type] = {
     "baseloc.kinematic_models": KinematicTags,
     "baseloc.collision_backends": CollisionTags,
     "baseloc.space_encoders": EncoderTags,
     "baseloc.stage_optimizers": OptimizerTags,
-    "baseloc.executors": None,
+    "baseloc.executors": ExecutorTags,
 }
 
 
@@ -152,8 +153,6 @@ def validate_class(group: str, name: str, target: str, cls: object) -> None:
 def validate_instance(group: str, name: str, target: str, obj: Plugin) -> None:
     """Check the capability flags an instance declares."""
     expected = _TAG_TYPES[group]
-    if expected is None:
-        return
     tags = obj.tags()  # type: ignore[attr-defined]
     if not isinstance(tags, expected):
         raise PluginValidationError(

@@ -444,6 +444,12 @@ def check_optimizer_infeasible(opt: StageOptimizer) -> None:
 # --------------------------------------------------------------------------- executors
 
 
+def check_executor_tags(factory: ExecutorFactory) -> None:
+    tags = fresh(factory).tags()
+    assert not (tags.multi_machine and not tags.separate_processes)
+    assert not (tags.separate_processes and not tags.parallel)
+
+
 def check_executor_runs_jobs(factory: ExecutorFactory) -> None:
     with fresh(factory).create() as pool:
         futures = [pool.submit(math.factorial, n) for n in range(6)]
@@ -512,6 +518,7 @@ def checks_for(plugin: Plugin) -> list[tuple[str, CheckFn]]:
         ]
     elif isinstance(plugin, ExecutorFactory):
         out += [
+            ("executor_tags", check_executor_tags),
             ("executor_runs_jobs", check_executor_runs_jobs),
             ("executor_propagates_errors", check_executor_propagates_errors),
         ]

@@ -9,7 +9,7 @@ from typing import Any, ClassVar, ParamSpec, TypeVar
 from pydantic import BaseModel, ConfigDict, Field
 
 from baseloc_core.errors import ConfigError
-from baseloc_core.interfaces import ExecutorFactory
+from baseloc_core.interfaces import ExecutorFactory, ExecutorTags
 
 P = ParamSpec("P")
 T = TypeVar("T")
@@ -58,6 +58,9 @@ class DaskExecutorFactory(ExecutorFactory):
         )
 
     params: Params
+
+    def tags(self) -> ExecutorTags:
+        return ExecutorTags(parallel=True, separate_processes=True, multi_machine=True)
 
     def create(self) -> concurrent.futures.Executor:
         try:

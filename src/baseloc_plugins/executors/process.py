@@ -9,7 +9,7 @@ from typing import ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from baseloc_core.interfaces import ExecutorFactory
+from baseloc_core.interfaces import ExecutorFactory, ExecutorTags
 
 
 class ProcessExecutorFactory(ExecutorFactory):
@@ -32,6 +32,9 @@ class ProcessExecutorFactory(ExecutorFactory):
         )
 
     params: Params
+
+    def tags(self) -> ExecutorTags:
+        return ExecutorTags(parallel=True, separate_processes=True)
 
     def create(self) -> concurrent.futures.Executor:
         workers = self.params.max_workers or os.cpu_count() or 1

@@ -6,7 +6,7 @@ import concurrent.futures
 from collections.abc import Callable
 from typing import ClassVar, ParamSpec, TypeVar
 
-from baseloc_core.interfaces import ExecutorFactory
+from baseloc_core.interfaces import ExecutorFactory, ExecutorTags
 
 P = ParamSpec("P")
 T = TypeVar("T")
@@ -38,6 +38,9 @@ class SerialExecutorFactory(ExecutorFactory):
     """No parallelism: jobs run one after the other in this process."""
 
     name: ClassVar[str] = "serial"
+
+    def tags(self) -> ExecutorTags:
+        return ExecutorTags()
 
     def create(self) -> concurrent.futures.Executor:
         return SerialExecutor()
