@@ -29,11 +29,13 @@ from baseloc_core.errors import ConfigError, PluginError
 from baseloc_core.interfaces import CollisionBackend, KinematicModel, KinematicTags
 from baseloc_core.registry import load_plugin
 from baseloc_core.testing import check_plugin
-from baseloc_core.types import BasePose, FloatArray, UrdfDescription
+from baseloc_core.types import BasePose, FloatArray, IKTargets, UrdfDescription
+from baseloc_plugins.collision._coal_prefilter import sphere_centres, undecided
 from baseloc_plugins.collision._coal_robot import load_arm
-from baseloc_plugins.collision._coal_shapes import with_volume
+from baseloc_plugins.collision._coal_shapes import collision_mesh
+from baseloc_plugins.collision._coal_spheres import sphere_cover
 from baseloc_plugins.collision._pointcloud import PointCloudError, read_points
-from baseloc_plugins.collision.coal_backend import _joint_map
+from baseloc_plugins.collision.coal_backend import _CULL_SLACK_M, CoalBackend, _joint_map
 from baseloc_plugins.kinematics.analytic_3r import Analytic3R
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -82,6 +84,12 @@ def _backend(
 def _random_q(robot: KinematicModel, n: int, rng: np.random.Generator) -> FloatArray:
     lo, hi = robot.joint_limits
     return np.asarray(rng.uniform(lo, hi, (n, robot.dof)))
+
+
+def _random_base(rng: np.random.Generator, half_width: float) -> BasePose:
+    """A base pose in the square of half side ``half_width`` (metres), any heading."""
+    x, y = rng.uniform(-half_width, half_width, 2)
+    return BasePose(float(x), float(y), float(rng.uniform(-3, 3)))
 
 
 def _random_obstacles(rng: np.random.Generator, n: int, spread: float = 4.0) -> list[Any]:
@@ -238,7 +246,7 @@ def test_agrees_with_primitives_on_random_worlds(margin: float) -> None:
         prim = _backend("primitives", robot, env, footprint, margin_m=margin)
         exact = _backend("coal", robot, env, footprint, margin_m=margin)
         for _ in range(2):
-            base = BasePose(*rng.uniform(-1.5, 1.5, 2).tolist(), float(rng.uniform(-3, 3)))
+            base = _random_base(rng, 1.5)
             q = _random_q(robot, 800, rng)
             a, b = prim.in_collision(q, base), exact.in_collision(q, base)
             for i in np.flatnonzero(a != b):
@@ -259,7 +267,7 @@ def test_footprint_agrees_with_primitives() -> None:
         prim = _backend("primitives", robot, env, footprint)
         exact = _backend("coal", robot, env, footprint)
         for _ in range(20):
-            base = BasePose(*rng.uniform(-2.5, 2.5, 2).tolist(), float(rng.uniform(-3, 3)))
+            base = _random_base(rng, 2.5)
             free = prim.footprint_free(base)
             assert exact.footprint_free(base) == free
             results.append(free)
@@ -334,7 +342,7 @@ def test_culling_keeps_obstacles_in_reach() -> None:
     exact = _backend("coal", robot, env)
     q = _random_q(robot, 400, rng)
     for _ in range(15):
-        base = BasePose(*rng.uniform(-20, 20, 2).tolist(), float(rng.uniform(-3, 3)))
+        base = _random_base(rng, 20)
         np.testing.assert_array_equal(prim.in_collision(q, base), exact.in_collision(q, base))
 
 
@@ -449,7 +457,7 @@ def test_flat_mesh_still_collides(tmp_path: Path) -> None:
     )
     assert _backend("coal", robot, env).in_collision(q[None], base)[0]
     mesh = coal.MeshLoader().load(str(path), np.ones(3))
-    padded = with_volume(mesh)
+    padded = collision_mesh(mesh)
     assert padded.num_tris == mesh.num_tris and padded.aabb_local.volume() > 0
 
 
@@ -804,3 +812,291 @@ def test_ur5_self_collision() -> None:
     disabled_only = [1.18, -0.7, -2.29, 1.39, 0.16, -1.19]
     q = np.array([folded, disabled_only, _ur5_home()[0]])
     assert backend.in_collision(q, base).tolist() == [True, False, False]
+
+
+# ------------------------------------------------- the prefilter (Coal on every pair)
+
+
+def _every_pair(backend: Any, q: FloatArray, base: BasePose) -> Any:
+    """Coal on every collision pair of ``backend``'s world, without its prefilter nor its
+    reach culling: Pinocchio's broad phase over the same world model and geometries (the
+    backend's path before it had a prefilter)."""
+    world = backend._world
+    geometry = world.robot_geometry.copy()  # arm, floor, footprint and their pairs
+    for obstacle in world.obstacle_objects:
+        gid = geometry.addGeometryObject(obstacle)
+        for a in world.arm_ids:
+            geometry.addCollisionPair(pin.CollisionPair(a, gid))
+    pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(world.model, geometry, 1)
+    margin = backend.params.margin_m
+    if margin > 0:
+        margins = np.full((geometry.ngeoms, geometry.ngeoms), margin)
+        for data in pool.getGeometryDatas():
+            data.setSecurityMargins(geometry, margins, True, True)
+    batch = CoalBackend._configurations(world, q, base)
+    return np.asarray(pin.computeCollisionsInParallel(1, pool, batch, True), dtype=bool)
+
+
+def _open_share(backend: Any, q: FloatArray, base: BasePose) -> tuple[float, float]:
+    """The shares of configurations and of (configuration, pair) the prefilter leaves to
+    Coal."""
+    world = backend._world
+    pool = backend._pool_at(world, base)
+    a_from_world = np.linalg.inv(base.transform() @ world.mount)
+    boxes = world.obstacle_boxes[pool.obstacles].moved(a_from_world) + world.fixed_boxes
+    clearance = backend.params.margin_m + _CULL_SLACK_M
+    centres = sphere_centres(world.spheres, world.robot.link_frames, q)
+    box_open, self_open = undecided(
+        world.spheres, centres, boxes, pool.paired, world.self_pairs, clearance
+    )
+    open_pairs = np.vstack([box_open.reshape(-1, len(q)), self_open])[pool.columns]
+    return float(open_pairs.any(axis=0).mean()), float(open_pairs.mean())
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.05])
+def test_prefilter_agrees_with_coal_on_every_pair_analytic(margin: float) -> None:
+    rng = np.random.default_rng(21)
+    robot = _robot(mount={"xyz_m": [0.0, 0.0, 1.2]})
+    footprint = Footprint(length_m=1.2, width_m=0.9, height_m=0.6)
+    hits = total = 0
+    for _ in range(6):
+        env = Environment(obstacles=_random_obstacles(rng, 7), floor_collision=True)
+        backend = _backend("coal", robot, env, footprint, margin_m=margin)
+        for _ in range(2):
+            base = _random_base(rng, 1.5)
+            q = _random_q(robot, 2000, rng)
+            hit = backend.in_collision(q, base)
+            np.testing.assert_array_equal(hit, _every_pair(backend, q, base))
+            hits, total = hits + int(hit.sum()), total + len(q)
+    assert 0.2 < hits / total < 0.8
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.01])
+def test_prefilter_agrees_with_coal_on_every_pair_ur5(margin: float) -> None:
+    """Random UR5 configurations among obstacles crowding the arm (its meshes, SRDF self
+    pairs, the footprint and the floor; wrist 2 and the flange's ee_link, a checked pair,
+    are about 2 cm apart, so a larger margin makes every configuration collide)."""
+    rng = np.random.default_rng(22)
+    robot = _ur5_model()
+    footprint = Footprint(length_m=0.8, width_m=0.6, height_m=0.5)
+    hits = total = 0
+    for _ in range(5):
+        env = Environment(obstacles=_random_obstacles(rng, 6, spread=1.0), floor_collision=True)
+        backend = _backend("coal", robot, env, footprint, margin_m=margin)
+        for _ in range(2):
+            base = _random_base(rng, 0.4)
+            q = _random_q(robot, 2000, rng)
+            hit = backend.in_collision(q, base)
+            np.testing.assert_array_equal(hit, _every_pair(backend, q, base))
+            hits, total = hits + int(hit.sum()), total + len(q)
+    assert 0.2 < hits / total < 0.9
+
+
+def test_prefilter_agrees_with_coal_on_every_pair_along_the_seam() -> None:
+    """The benchmark's UR5 seam (every IK solution of about 1,000 cells, the arm reaching
+    over a bench among boxes), at its base and at bases a few centimetres away: the same
+    answers as Coal on every pair, with most of the work cleared before Coal."""
+    from benchmarks.cases import ur5_case
+
+    case = ur5_case()
+    evaluator, backend = case.fast, case.fast.collision
+    for shift in (0.0, 0.03, -0.05):
+        base = BasePose(case.base.x + shift, case.base.y - shift, case.base.yaw + shift)
+        points, rotations = evaluator.targets_in_arm_frame(base, 0, case.n_cells)
+        solutions = evaluator.robot.solve_ik(IKTargets(points, rotations, True))
+        q = solutions.q[solutions.valid]
+        hit = backend.in_collision(q, base)
+        np.testing.assert_array_equal(hit, _every_pair(backend, q, base))
+        assert 0.2 < hit.mean() < 0.9
+        configurations, pairs = _open_share(backend, q, base)
+        assert configurations < 0.95 and pairs < 0.03
+
+
+def _rpy(rot: FloatArray) -> tuple[float, float, float]:
+    """Roll, pitch, yaw (URDF convention) of a rotation matrix."""
+    return (
+        math.atan2(rot[2, 1], rot[2, 2]),
+        -math.asin(rot[2, 0]),
+        math.atan2(rot[1, 0], rot[0, 0]),
+    )
+
+
+def _arm_vertices(backend: Any, q: FloatArray, base: BasePose) -> FloatArray:
+    """Every vertex of the arm's collision meshes at ``q``, world frame."""
+    world = backend._world
+    geometry = world.robot_geometry
+    data, gdata = world.model.createData(), geometry.createData()
+    config = CoalBackend._configurations(world, q[None], base)[:, 0]
+    pin.updateGeometryPlacements(world.model, data, geometry, gdata, config)
+    out = []
+    for gid in world.arm_ids:
+        shape = geometry.geometryObjects[gid].geometry
+        if isinstance(shape, coal.BVHModelBase):
+            placement = gdata.oMg[gid]
+            out.append(np.asarray(shape.vertices()) @ placement.rotation.T + placement.translation)
+    return np.vstack(out)
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.01])
+@pytest.mark.parametrize("offset", [1e-5, -1e-5, -1e-3])
+def test_prefilter_leaves_near_contact_to_coal(margin: float, offset: float) -> None:
+    """A box whose face is ``margin + offset`` beyond the UR5's outermost mesh vertex along
+    a random direction (every other point of the arm lies behind that plane): the
+    prefilter leaves the configuration to Coal, whose answer is the backend's. Coal, with
+    Pinocchio's requests (no contact, cached GJK guess), misses some vertex penetrations of
+    10 micrometres (it did before the prefilter too), so the side of contact is asserted at
+    +10 micrometres and -1 mm. Each configuration stands at its own base, 10 m from the
+    others, with all the boxes in one world."""
+    robot = _ur5_model()
+    rng = np.random.default_rng(24)
+    tiny = Footprint(length_m=0.01, width_m=0.01, height_m=0.01)
+    empty = _backend("coal", robot, Environment(floor_collision=False), tiny, margin_m=margin)
+    q = _random_q(robot, 100, rng)
+    q = q[~empty.in_collision(q, BasePose(0.0, 0.0))][:4]
+    cases, boxes = [], []
+    for i, config in enumerate(q):
+        for j in range(3):
+            base = BasePose(10.0 * (3 * i + j), 0.0, float(rng.uniform(-3, 3)))
+            vertices = _arm_vertices(empty, config, base)
+            normal = rng.normal(size=3)
+            normal /= np.linalg.norm(normal)
+            touch = vertices[np.argmax(vertices @ normal)] + (margin + offset) * normal
+            helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0, 1.0, 0])
+            x = np.cross(helper, normal)
+            x /= np.linalg.norm(x)
+            rot = np.column_stack([x, np.cross(normal, x), normal])  # z axis = normal
+            centre = touch + 0.1 * normal
+            boxes.append(
+                BoxObstacle(
+                    name=f"b{i}{j}",
+                    center=tuple(centre.tolist()),
+                    size=(0.1, 0.1, 0.2),
+                    rpy=_rpy(rot),
+                )
+            )
+            cases.append((config[None], base))
+    backend = _backend(
+        "coal", robot, Environment(obstacles=boxes, floor_collision=False), tiny, margin_m=margin
+    )
+    for config, base in cases:
+        hit = backend.in_collision(config, base)
+        np.testing.assert_array_equal(hit, _every_pair(backend, config, base))
+        assert _open_share(backend, config, base)[0] == 1.0
+        if offset > 0 or offset < -1e-4:
+            assert hit[0] == (offset < 0)
+
+
+def _assert_held(points: FloatArray, cover: Any) -> None:
+    """Every point lies in the cover's ball and in one of its spheres."""
+    to_ball = np.linalg.norm(points - cover.ball_centre, axis=1)
+    assert np.all(to_ball <= cover.ball_radius + 1e-12)
+    gaps = np.linalg.norm(points[:, None] - cover.centres[None], axis=2) - cover.radii
+    assert np.all(gaps.min(axis=1) <= 1e-12)
+
+
+@needs_ur5_files
+def test_sphere_covers_hold_every_ur5_triangle() -> None:
+    """Points spread over every triangle of the UR5's collision meshes (vertices, edge
+    midpoints, random points) lie in their covers."""
+    arm = load_arm(_ur5_description(), "ur5")
+    rng = np.random.default_rng(25)
+    for obj in arm.geometry.geometryObjects:
+        mesh = obj.geometry
+        cover = sphere_cover(mesh, 4)
+        assert cover.centres.shape == (4, 3) and cover.radii.shape == (4,)
+        if not isinstance(mesh, coal.BVHModelBase):
+            continue
+        vertices = np.asarray(mesh.vertices())
+        triangles = vertices[
+            [[mesh.tri_indices(i)[k] for k in range(3)] for i in range(mesh.num_tris)]
+        ]
+        weights = rng.dirichlet(np.ones(3), size=(len(triangles), 20))
+        weights = np.concatenate(
+            [weights, np.full((len(triangles), 3, 3), 0.5) - 0.5 * np.eye(3)], axis=1
+        )
+        points = np.einsum("tsk,tki->tsi", weights, triangles).reshape(-1, 3)
+        _assert_held(np.vstack([vertices, points]), cover)
+        assert np.max(cover.radii) < cover.ball_radius  # the spheres are smaller than the ball
+
+
+def _inside(shape: Any, points: FloatArray) -> Any:
+    """Which ``points`` (local frame) lie in the solid ``shape``."""
+    if isinstance(shape, coal.Box):
+        return np.all(np.abs(points) <= shape.halfSide, axis=1)
+    if isinstance(shape, coal.Sphere):
+        return np.linalg.norm(points, axis=1) <= shape.radius
+    if isinstance(shape, coal.Cylinder):
+        return (np.hypot(points[:, 0], points[:, 1]) <= shape.radius) & (
+            np.abs(points[:, 2]) <= shape.halfLength
+        )
+    if isinstance(shape, coal.Capsule):
+        axial = np.clip(points[:, 2], -shape.halfLength, shape.halfLength)
+        return np.hypot(np.hypot(points[:, 0], points[:, 1]), points[:, 2] - axial) <= shape.radius
+    assert isinstance(shape, coal.Ellipsoid)
+    return np.sum((points / shape.radii) ** 2, axis=1) <= 1.0
+
+
+@pytest.mark.parametrize(
+    "shape",
+    [
+        coal.Box(0.3, 0.1, 1.2),
+        coal.Box(0.02, 0.02, 0.02),
+        coal.Cylinder(0.05, 0.9),
+        coal.Capsule(0.1, 0.6),
+        coal.Sphere(0.2),
+        coal.Ellipsoid(0.1, 0.2, 0.3),  # covered through its bounding box
+    ],
+    ids=lambda shape: type(shape).__name__,
+)
+def test_sphere_covers_hold_primitive_solids(shape: Any) -> None:
+    """Random points of the solid, and points of its boundary, lie in the cover."""
+    cover = sphere_cover(shape, 4)
+    shape.computeLocalAABB()
+    low, high = np.asarray(shape.aabb_local.min_), np.asarray(shape.aabb_local.max_)
+    rng = np.random.default_rng(26)
+    points = rng.uniform(low, high, (40000, 3))
+    directions = rng.normal(size=(4000, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    scale = np.linspace(0.0, 2.0 * np.linalg.norm(high - low), 400)
+    rays = directions[:, None] * scale[None, :, None]
+    inside = _inside(shape, rays.reshape(-1, 3)).reshape(rays.shape[:2])
+    last = inside.shape[1] - 1 - np.argmax(inside[:, ::-1], axis=1)  # farthest point inside
+    boundary = rays[np.arange(len(rays)), last]
+    samples = np.vstack([points[_inside(shape, points)], boundary])
+    _assert_held(samples, cover)
+
+
+class _LostFrames(Analytic3R):
+    """The analytic arm with link 2's frame reported where link 1's is."""
+
+    def link_frames(self, q: FloatArray) -> FloatArray:
+        frames = super().link_frames(q)
+        frames[:, 2] = frames[:, 1]
+        return frames
+
+
+def test_link_frames_must_carry_the_urdf_geometry() -> None:
+    robot = _LostFrames({"preset": "wenger_orthogonal"})
+    robot.setup()
+    backend = load_plugin("baseloc.collision_backends", "coal")
+    with pytest.raises(
+        ConfigError, match=r"'link2_0' .* moves with none of the model's link_frames"
+    ):
+        backend.prepare(robot, Footprint(), Environment())
+
+
+def test_non_finite_configurations_are_left_to_coal() -> None:
+    """NaN and infinite joint values are never cleared by the prefilter (Coal reports them
+    colliding, as before it)."""
+    robot = _ur5_model()
+    env = Environment(
+        obstacles=_random_obstacles(np.random.default_rng(27), 4), floor_collision=True
+    )
+    backend = _backend("coal", robot, env)
+    q = np.vstack([np.full(6, np.nan), _ur5_home()[0], np.full(6, np.inf), _ur5_home()[0]])
+    q[3, 2] = np.nan
+    base = BasePose(0.2, 0.1, 0.3)
+    with np.errstate(invalid="ignore"):
+        hit = backend.in_collision(q, base)
+        np.testing.assert_array_equal(hit, _every_pair(backend, q, base))
+    assert hit.tolist() == [True, False, True, True]

@@ -20,7 +20,7 @@ import pinocchio as pin
 
 from baseloc_core.errors import ConfigError
 from baseloc_core.types import UrdfDescription
-from baseloc_plugins.collision._coal_shapes import with_volume
+from baseloc_plugins.collision._coal_shapes import collision_mesh
 
 
 @dataclass(frozen=True)
@@ -75,7 +75,7 @@ def load_arm(desc: UrdfDescription, robot_name: str) -> Arm:
             )
     for obj in geometry.geometryObjects:
         if isinstance(obj.geometry, coal.BVHModelBase):
-            obj.geometry = with_volume(obj.geometry)
+            obj.geometry = collision_mesh(obj.geometry)
     _add_self_pairs(model, geometry, desc.srdf_xml, robot_name)
     return Arm(model=model, geometry=geometry, extent_m=_extent(model, geometry, robot_name))
 

@@ -3,10 +3,10 @@
 Every obstacle kind becomes one ``coal.CollisionGeometry`` and its world placement:
 boxes, cylinders (axis along their own z), spheres and capsules (segment ``a -> b`` on the
 z axis of ``CapsuleObstacle.transform()``) are Coal's exact primitives; a mesh file is a
-triangle soup (``coal.MeshLoader``, through assimp: STL, OBJ, DAE, ...) scaled per axis;
-a point cloud is a ``coal.OcTree`` (OctoMap) whose leaves of edge ``resolution_m``
-holding a point are occupied, built from the points moved into the world frame, so its
-leaves are world-axis aligned.
+triangle soup (``coal.MeshLoader``, through assimp: STL, OBJ, DAE, ...) scaled per axis,
+in an OBB hierarchy (``collision_mesh``); a point cloud is a ``coal.OcTree`` (OctoMap)
+whose leaves of edge ``resolution_m`` holding a point are occupied, built from the points
+moved into the world frame, so its leaves are world-axis aligned.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from baseloc_core.types import FloatArray
 from baseloc_plugins.collision._pointcloud import read_points
 
 _PAD_M = 1e-6
-"""Thickness (metres) given to the bounding box of a flat mesh (see ``with_volume``)."""
+"""Thickness (metres) given to the bounding box of a flat mesh (see ``collision_mesh``)."""
 
 
 @dataclass(frozen=True)
@@ -102,7 +102,7 @@ def obstacle_geometries(environment: Environment) -> list[PlacedGeometry]:
 
 
 def load_mesh(loader: Any, path: Path, scale: tuple[float, float, float], owner: str) -> Any:
-    """A triangle mesh file as a Coal BVH model, scaled per axis, with a solid bounding box.
+    """A triangle mesh file as a Coal BVH model (``collision_mesh``), scaled per axis.
 
     Parameters
     ----------
@@ -130,7 +130,7 @@ def load_mesh(loader: Any, path: Path, scale: tuple[float, float, float], owner:
         ) from err
     if mesh.num_tris == 0:
         raise ConfigError(f"The mesh file '{path}' of {owner} holds no triangle.")
-    return with_volume(mesh)
+    return collision_mesh(mesh)
 
 
 def _assimp_reason(err: ValueError) -> str:
@@ -142,33 +142,37 @@ def _assimp_reason(err: ValueError) -> str:
     return "; ".join(kept) or " ".join(line for line in lines if line)
 
 
-def with_volume(mesh: Any) -> Any:
-    """``mesh``, or a copy whose local bounding box is ``_PAD_M`` thick where it was flat.
+def collision_mesh(mesh: Any) -> Any:
+    """``mesh``'s triangles in an OBB hierarchy (``coal.BVHModelOBB``) whose local bounding
+    box has volume.
 
-    Pinocchio's broad phase drops every geometry whose local AABB has zero volume (a flat
-    wall modelled as one quad would never collide). The copy has the same triangles plus
-    one vertex that no triangle uses, lifted by ``_PAD_M`` along each flat axis: the
-    narrow phase, which works on triangles, is unchanged.
+    Coal answers collision queries against an OBB hierarchy faster than against the
+    OBBRSS one its loaders build (a fifth faster on the UR5 benchmark), with the same
+    triangles, so the same answers; the RSS half serves distance queries, which Coal does
+    not answer for OBB hierarchies and the backend does not ask. Every mesh of a
+    world must share the hierarchy kind: Coal collides two meshes of one kind only.
+    Pinocchio drops every geometry whose local AABB has zero volume (a flat wall modelled
+    as one quad would never collide), so where the mesh is flat one vertex that no
+    triangle uses is added, lifted by ``_PAD_M`` along each flat axis.
     """
     mesh.computeLocalAABB()
     low = np.asarray(mesh.aabb_local.min_, dtype=float)
     high = np.asarray(mesh.aabb_local.max_, dtype=float)
     flat = high - low <= 0.0
-    if not flat.any():
-        return mesh
     vertices = np.asarray(mesh.vertices(), dtype=float)
+    if flat.any():
+        vertices = np.vstack([vertices, high + np.where(flat, _PAD_M, 0.0)])
     triangles = np.array(
         [[mesh.tri_indices(i)[k] for k in range(3)] for i in range(mesh.num_tris)],
         dtype=np.int64,
-    )
-    extra = high + np.where(flat, _PAD_M, 0.0)
-    padded = coal.BVHModelOBBRSS()
-    padded.beginModel(mesh.num_tris, mesh.num_vertices + 1)
-    padded.addVertices(np.vstack([vertices, extra]))
-    padded.addTriangles(triangles)
-    padded.endModel()
-    padded.computeLocalAABB()
-    return padded
+    ).reshape(-1, 3)
+    out = coal.BVHModelOBB()
+    out.beginModel(len(triangles), len(vertices))
+    out.addVertices(vertices)
+    out.addTriangles(triangles)
+    out.endModel()
+    out.computeLocalAABB()
+    return out
 
 
 def _octree(ob: PointCloudObstacle, label: str, transform: FloatArray) -> Any:
