@@ -136,9 +136,10 @@ def ur5_case(n_cells: int = 1000) -> EvaluationCase:
 
 
 def corridor_scenario(length_m: float) -> dict[str, Any]:
-    """The paper's arm along a meandering corridor of ``length_m`` metres, with the same
-    clutter density everywhere (a pillar every 6 m, a cabinet every 12 m)."""
-    leg = 25.0
+    """The paper's arm along a meandering corridor of ``length_m`` metres, the same every
+    25 m (a 15 m leg, then a 10 m turn to the next leg, which runs back), with the same
+    clutter density everywhere (a pillar every 12 m, a cabinet every 12 m between)."""
+    leg, turn = 15.0, 10.0
     pts = [[0.0, 0.0, 1.2]]
     x, y, direction = 0.0, 0.0, 1.0
     remaining = length_m
@@ -148,7 +149,7 @@ def corridor_scenario(length_m: float) -> dict[str, Any]:
         pts.append([x, y, 1.2])
         remaining -= step
         if remaining > 1e-9:
-            step = min(10.0, remaining)
+            step = min(turn, remaining)
             y += step
             pts.append([x, y, 1.2])
             remaining -= step

@@ -123,6 +123,8 @@ def scaling_worker(length: float, memory: bool) -> dict[str, Any]:
         tracemalloc.start()
     t0 = time.perf_counter()
     run = Run.build(scenario)
+    if memory:
+        tracemalloc.reset_peak()  # the planning's own peak, not the set-up's
     plan = run.plan()
     elapsed = time.perf_counter() - t0
     peak = tracemalloc.get_traced_memory()[1] if memory else 0
@@ -198,7 +200,7 @@ def markdown(results: dict[str, Any]) -> str:
         f"{run['stops']} stops, complete: {run['complete']}.",
         "",
         "| path length (m) | cells | stops | cost evaluations | plan time (s) "
-        "| peak Python memory (MB) |",
+        "| peak memory while planning (MB) |",
         "|---|---|---|---|---|---|",
     ]
     sc = results["scaling"]
@@ -209,8 +211,10 @@ def markdown(results: dict[str, Any]) -> str:
         )
     lines += [
         "",
-        f"Log-log slope of plan time over path length: **{sc['time_slope']:.2f}**; of peak "
-        f"memory: **{sc['memory_slope']:.2f}** (target ≤ 1.1 both).",
+        f"Log-log slope of plan time over path length: **{sc['time_slope']:.3f}**; of peak "
+        f"memory: **{sc['memory_slope']:.3f}** (target ≤ 1.1 both). Peak memory is what "
+        f"tracemalloc sees allocated by Python and numpy during the planning, on top of the "
+        f"set-up.",
     ]
     return "\n".join(lines) + "\n"
 

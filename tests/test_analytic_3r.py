@@ -680,3 +680,17 @@ def test_urdf_matches_forward_and_geometry(case: str) -> None:
     pin.removeCollisionPairsFromXML(pmodel, geom, description.srdf_xml)
     pairs = {tuple(sorted((p.first, p.second))) for p in geom.collisionPairs}
     assert pairs == set(m.geometry().self_collision_pairs)
+
+
+def test_extent_bounds_every_capsule_point() -> None:
+    rng = np.random.default_rng(77)
+    for structure in STRUCTURES:
+        m = model(random_params(rng, "standard", structure))
+        geo = m.geometry()
+        q = rng.uniform(-np.pi, np.pi, (500, 3))
+        frames = m.link_frames(q)
+        for shape in geo.shapes:
+            f = frames[:, shape.frame]
+            for p in (shape.p0, shape.p1):
+                point = np.einsum("mij,j->mi", f[:, :3, :3], np.asarray(p)) + f[:, :3, 3]
+                assert np.linalg.norm(point, axis=1).max() + shape.radius <= m.extent_m + 1e-12

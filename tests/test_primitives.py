@@ -896,3 +896,38 @@ def test_mesh_links_are_refused() -> None:
     with pytest.raises(ConfigError, match=r"Link shape 'base_link_0' .* is a mesh") as err:
         backend.prepare(ur5, Footprint(), Environment())
     assert "collision: {plugin: coal}" in str(err.value)
+
+
+def test_culling_by_the_arms_extent_changes_nothing() -> None:
+    """Obstacles beyond the arm's extent are skipped; the verdicts equal an unculled run."""
+    from baseloc_plugins.kinematics.analytic_3r import Analytic3R
+
+    class Unbounded(Analytic3R):
+        @property
+        def extent_m(self) -> None:
+            return None
+
+    params = {"preset": "wenger_orthogonal", "link_radius_m": 0.1}
+    rng = np.random.default_rng(5)
+    obstacles = [
+        BoxObstacle(
+            name=f"b{i}",
+            center=tuple(rng.uniform([-12, -12, 0.5], [12, 12, 2.0])),
+            size=(1.0, 1.0, 1.0),
+        )
+        for i in range(60)
+    ]
+    env = Environment(obstacles=obstacles, floor_collision=True)
+    results = []
+    for cls in (Analytic3R, Unbounded):
+        robot = cls(params)
+        robot.setup()
+        backend = load_plugin("baseloc.collision_backends", "primitives", {})
+        backend.prepare(robot, Footprint(), env)
+        q = np.random.default_rng(1).uniform(-np.pi, np.pi, (3000, 3))
+        results.append(
+            [backend.in_collision(q, BasePose(x, 0.3 * x, 0.1 * x)) for x in (-6.0, 0.0, 6.0)]
+        )
+    for a, b in zip(*results, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert any(r.any() for r in results[0]) and not all(r.all() for r in results[0])

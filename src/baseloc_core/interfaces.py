@@ -162,6 +162,15 @@ class KinematicModel(Plugin):
         """
 
     @property
+    def extent_m(self) -> float | None:
+        """An upper bound of the distance from the origin of A of every point of every
+        shape of ``geometry()``, metres, or ``None`` when the model cannot bound it.
+
+        Collision backends may skip obstacles farther than this from the arm base.
+        """
+        return None
+
+    @property
     @abc.abstractmethod
     def mount(self) -> FloatArray:
         """``(4, 4)`` placement of the arm base frame A in the mobile-base frame M."""

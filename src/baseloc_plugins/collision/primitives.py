@@ -11,6 +11,7 @@ of every link point moving into the world frame.
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
@@ -264,6 +265,7 @@ class _World:
     obstacles: _Solids
     footprint: _Solids
     footprint_body: Footprint
+    extent: float  # no link point lies farther from B's origin (inf: unknown), metres
 
 
 class PrimitivesBackend(CollisionBackend):
@@ -385,6 +387,7 @@ class PrimitivesBackend(CollisionBackend):
             obstacles=_obstacles(environment),
             footprint=_solids([fp]),
             footprint_body=footprint,
+            extent=float(getattr(robot, "extent_m", None) or math.inf),
         )
         self._world = world
         self._robot = robot
@@ -576,8 +579,15 @@ def _obstacles(environment: Environment) -> _Solids:
 
 def _place(world: _World, base: BasePose) -> _Placed:
     """The obstacles and the footprint in frame B with the base at ``base``."""
-    b_from_w = invert_transform(base.transform() @ world.base_from_b)
-    solids = world.obstacles.moved(b_from_w).joined(world.footprint)
+    w_from_b = base.transform() @ world.base_from_b
+    b_from_w = invert_transform(w_from_b)
+    obstacles = world.obstacles
+    if math.isfinite(world.extent) and len(obstacles):
+        # obstacles beyond the arm's extent cannot meet a link: leave them out, so the
+        # cost of a query does not grow with the size of the environment
+        gap = np.linalg.norm(obstacles.centre - w_from_b[:3, 3], axis=1) - obstacles.bound
+        obstacles = obstacles.take(np.flatnonzero(gap <= world.extent + world.links.reach.max()))
+    solids = obstacles.moved(b_from_w).joined(world.footprint)
     links = world.links
     spread = solids.spread() + _CULL_SLACK_M
     o = solids.centre

@@ -658,6 +658,17 @@ class Analytic3R(KinematicModel):
         return self._reach
 
     @property
+    def extent_m(self) -> float:
+        """The link segments form a chain from the origin of A (the pedestal a branch down
+        from it), so no point of a capsule is farther than the chain's total length (or
+        the pedestal's) plus the link radius, metres."""
+        self._ready()
+        chain = sum(
+            float(np.linalg.norm(s.p1 - s.p0)) for s in self._segments if s.name != "pedestal"
+        )
+        return max(chain, self._p.pedestal_m) + self._p.link_radius_m
+
+    @property
     def mount(self) -> FloatArray:
         """``(4, 4)`` M <- A placement from ``params.mount``."""
         return self._p.mount.transform()
