@@ -121,16 +121,17 @@ def scaling_worker(length: float, memory: bool) -> dict[str, Any]:
     scenario = parse_scenario(corridor_scenario(length), f"<corridor {length}>", ROOT)
     if memory:
         tracemalloc.start()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     run = Run.build(scenario)
     if memory:
         tracemalloc.reset_peak()  # the planning's own peak, not the set-up's
     plan = run.plan()
-    elapsed = time.perf_counter() - t0
+    elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
     peak = tracemalloc.get_traced_memory()[1] if memory else 0
     return {
         "length_m": length,
         "plan_s": elapsed,
+        "plan_cpu_s": cpu,
         "peak_python_mb": peak / 2**20,
         "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "stops": len(plan.stages),
@@ -159,12 +160,19 @@ def bench_scaling(lengths: list[float], repeat: int) -> dict[str, Any]:
         mem = _worker(length, memory=True)
         row = dict(timed[0])
         row["plan_s"] = statistics.median(r["plan_s"] for r in timed)
+        row["plan_cpu_s"] = statistics.median(r["plan_cpu_s"] for r in timed)
         row["peak_python_mb"] = mem["peak_python_mb"]
         rows.append(row)
     x = np.log([r["length_m"] for r in rows])
-    slope_t = float(np.polyfit(x, np.log([r["plan_s"] for r in rows]), 1)[0])
+    slope_t = float(np.polyfit(x, np.log([r["plan_cpu_s"] for r in rows]), 1)[0])
+    slope_wall = float(np.polyfit(x, np.log([r["plan_s"] for r in rows]), 1)[0])
     slope_m = float(np.polyfit(x, np.log([r["peak_python_mb"] for r in rows]), 1)[0])
-    return {"rows": rows, "time_slope": slope_t, "memory_slope": slope_m}
+    return {
+        "rows": rows,
+        "time_slope": slope_t,
+        "wall_time_slope": slope_wall,
+        "memory_slope": slope_m,
+    }
 
 
 def markdown(results: dict[str, Any]) -> str:
@@ -199,20 +207,24 @@ def markdown(results: dict[str, Any]) -> str:
         f"**{run['median_s']:.2f} s** median of {len(run['runs_s'])} (target ≤ 3 s); "
         f"{run['stops']} stops, complete: {run['complete']}.",
         "",
-        "| path length (m) | cells | stops | cost evaluations | plan time (s) "
-        "| peak memory while planning (MB) |",
-        "|---|---|---|---|---|---|",
+        "| path length (m) | cells | stops | cost evaluations | plan CPU time (s) "
+        "| plan wall time (s) | peak memory while planning (MB) |",
+        "|---|---|---|---|---|---|---|",
     ]
     sc = results["scaling"]
     for r in sc["rows"]:
         lines.append(
             f"| {r['length_m']:g} | {r['cells']} | {r['stops']} | {r['cost_evaluations']} "
-            f"| {r['plan_s']:.2f} | {r['peak_python_mb']:.1f} |"
+            f"| {r['plan_cpu_s']:.2f} | {r['plan_s']:.2f} | {r['peak_python_mb']:.1f} |"
         )
     lines += [
         "",
-        f"Log-log slope of plan time over path length: **{sc['time_slope']:.3f}**; of peak "
-        f"memory: **{sc['memory_slope']:.3f}** (target ≤ 1.1 both). Peak memory is what "
+        f"Log-log slope of plan CPU time over path length: **{sc['time_slope']:.3f}** "
+        f"(wall time: {sc['wall_time_slope']:.3f}); of peak memory: "
+        f"**{sc['memory_slope']:.3f}** (target ≤ 1.1 both). Times are medians of "
+        f"{results['scaling_repeats']} runs, each in a fresh process; CPU time is the "
+        f"process's own (the planner is single-threaded), which other load on the machine "
+        f"disturbs less than wall time. Peak memory is what "
         f"tracemalloc sees allocated by Python and numpy during the planning, on top of the "
         f"set-up.",
     ]
@@ -263,7 +275,8 @@ def main() -> int:
     results["paper_run"] = bench_paper_run(2 if quick else 5)
     lengths = [25.0, 50.0] if quick else [25.0, 50.0, 100.0, 200.0]
     print(f"scaling over {lengths} m", file=sys.stderr)
-    results["scaling"] = bench_scaling(lengths, 1 if quick else 3)
+    results["scaling_repeats"] = 1 if quick else 5
+    results["scaling"] = bench_scaling(lengths, results["scaling_repeats"])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(results, indent=1) + "\n")

@@ -17,7 +17,10 @@ best accumulated return over its predecessors, its decision d* and a back-pointe
     f_1(s) = max_d r_1(0, s; d)
     f_i(s) = max_{p in S_(i-1)} [ f_(i-1)(p) + max_d r_i(s~(p), s; d) ]
 
-Stage 1's states are ``first_states``; stage i's states are ``n_states`` values evenly
+The maxima over d and over p commute, so each state needs one search: the stage problem
+maximises ``max_p [f_(i-1)(p) + r_i(s~(p), s; d)]`` over d (``StageJob``), which every
+capability map answers for all predecessors at once. Stage 1's states are
+``first_states``; stage i's states are ``n_states`` values evenly
 spread over [max s~ + alpha_min, max s~ + alpha_max] (section 4.1). Stages are added until
 some output state reaches the path's end L; backtracking the pointers from the best such
 state gives the sequence of bases. When nothing covers a segment, its state resumes at the
@@ -105,41 +108,35 @@ def plan_dp(
                 (i, r.resume, r.entry.value) for i, r in enumerate(prev) if r.resume < length - tol
             ]
         )
-        pairs = [(s, p) for s in states for p in preds if s > p[1] + tol]
-        if not pairs:
+        eligible = [(s, [p for p in preds if s > p[1] + tol]) for s in states]
+        eligible = [(s, ps) for s, ps in eligible if ps]
+        if not eligible:
             break
-        a_cells = [cells.cell_at(p[1]) for _, p in pairs]
-        s_cells = [cells.cell_at(s) for s, _ in pairs]
+        a_lo = min(cells.cell_at(p[1]) for _, ps in eligible for p in ps)
         t0 = time.perf_counter()
-        screened = solver.screen(min(a_cells), max(s_cells))
+        screened = solver.screen(a_lo, max(cells.cell_at(s) for s, _ in eligible))
         screening_time += time.perf_counter() - t0
         n_evals += len(screened)
         jobs = [
-            solver.job(a, s, screened, settings.n_starts)
-            for a, s in zip(a_cells, s_cells, strict=True)
+            solver.job(
+                [(cells.cell_at(p[1]), p[2]) for p in ps],
+                cells.cell_at(s),
+                screened,
+                settings.n_starts,
+            )
+            for s, ps in eligible
         ]
         say(
-            f"stage {stage}: {len(states)} states x {len(preds)} predecessors, "
+            f"stage {stage}: {len(jobs)} states x {len(preds)} predecessors, "
             f"{len(jobs)} base searches"
         )
         t0 = time.perf_counter()
         outcomes = run_jobs(jobs)
         optimise_time += time.perf_counter() - t0
         rows: list[_Row] = []
-        for s in states:
-            best: tuple[float, float, int] | None = None
-            chosen = None
-            for k, ((s_k, p), job, out) in enumerate(zip(pairs, jobs, outcomes, strict=True)):
-                if s_k != s:
-                    continue
-                n_evals += out.n_evals
-                f = p[2] + out.value.objective
-                key = (f, out.value.output_state, -k)
-                if best is None or key > best:
-                    best, chosen = key, (p, job, out)
-            if chosen is None:
-                continue
-            p, job, out = chosen
+        for (s, ps), job, out in zip(eligible, jobs, outcomes, strict=True):
+            n_evals += out.n_evals
+            p = ps[out.predecessor]
             v = out.value
             progressed = v.first_cell >= 0 and v.output_state > p[1] + tol
             entry = DPEntry(
@@ -152,11 +149,10 @@ def plan_dp(
                 output_state=v.output_state if progressed else p[1],
                 start_included=v.start_included,
                 back_pointer=p[0],
-                n_evals=sum(
-                    o.n_evals for (s_k, _), o in zip(pairs, outcomes, strict=True) if s_k == s
-                ),
+                n_evals=out.n_evals,
             )
-            decision = Decision(out, job.start_cell, job.end_cell, job.range_start)
+            a = job.start_cells[out.predecessor]
+            decision = Decision(out, a, job.end_cell, job.range_start)
             rows.append(_Row(entry, decision, v.output_state if progressed else s))
         table.append(rows)
         best_reach = max(r.entry.output_state for r in rows)

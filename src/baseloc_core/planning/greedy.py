@@ -42,12 +42,12 @@ def plan_greedy(
         n_evals += len(screened)
         # rank and search on the segment to the path's end: the farthest reach wins
         far = len(cells) - 1
-        job = solver.job(a, s, screened, n_starts)
+        job = solver.job([(a, 0.0)], s, screened, n_starts)
         job = replace(job, end_cell=max(s, min(far, job.range_stop - 1)))
         (out,) = run_jobs([job])
         n_evals += out.n_evals
         v = out.value
-        decisions.append(Decision(out, job.start_cell, job.end_cell, job.range_start))
+        decisions.append(Decision(out, a, job.end_cell, job.range_start))
         progressed = v.first_cell >= 0 and v.output_state > a_t + tol
         a_t = v.output_state if progressed else s_t
         say(f"stage {stage}: reached {a_t:.2f} of {length:.2f} m")

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -59,10 +59,20 @@ class SearchSettings:
 class StageJob:
     """A stage problem, ready to run anywhere (all fields are picklable).
 
+    One state s of a stage, with all its predecessors: predecessor p offers the segment
+    start ``start_cells[p]`` and the accumulated value ``offsets[p]`` (f of eq. 12). The
+    problem maximises ``max_p (offsets[p] + J(b; start_cells[p], s))`` over bases b: as
+    the maxima over b and over p commute, this is exactly the recursion of eqs. 11-12,
+    with one search per state instead of one per (state, predecessor) pair.
+
     Attributes
     ----------
-    start_cell, end_cell:
-        Absolute cell indices of the segment start a and end s.
+    start_cells:
+        Absolute cell index of each predecessor's segment start a.
+    offsets:
+        Accumulated value of each predecessor (0 for the first stage).
+    end_cell:
+        Absolute cell index of the segment end s.
     range_start, range_stop:
         Cells evaluated at each candidate base.
     bounds:
@@ -73,7 +83,8 @@ class StageJob:
         Optimizer seed.
     """
 
-    start_cell: int
+    start_cells: tuple[int, ...]
+    offsets: tuple[float, ...]
     end_cell: int
     range_start: int
     range_stop: int
@@ -90,8 +101,10 @@ class StageOutcome:
     ----------
     base:
         The decision d*.
+    predecessor:
+        Index (into the job's predecessors) of the one chosen.
     value:
-        Its cost terms.
+        Its cost terms for that predecessor's segment.
     n_evals:
         Cost evaluations spent.
     status:
@@ -105,6 +118,7 @@ class StageOutcome:
     """
 
     base: BasePose
+    predecessor: int
     value: SegmentValue
     n_evals: int
     status: str
@@ -224,34 +238,59 @@ class StageSolver:
 
     def job(
         self,
-        a: int,
+        starts: list[tuple[int, float]],
         s: int,
         screened: list[tuple[BasePose, CapabilityMap]],
         n_starts: int,
     ) -> StageJob:
-        """The stage problem of segment ``a..s``, with start points ranked from ``screened``."""
-        start, stop = self.eval_range(a, s)
-        bounds = self.bounds(a, s)
+        """The stage problem of state ``s`` with predecessors ``starts`` ((a, f) pairs), with
+        start points ranked from ``screened``, evaluated over the screening's cells (every
+        state of a stage shares them, so the same base is evaluated once per stage)."""
+        a_min = min(a for a, _ in starts)
+        # the screening's cell range: its maps answer the first evaluations from the cache
+        start, stop = (
+            (screened[0][1].cells_start, screened[0][1].cells_stop)
+            if screened
+            else (self.eval_range(a_min, s))
+        )
+        bounds = self.bounds(a_min, s)
+        job = StageJob(
+            tuple(a for a, _ in starts),
+            tuple(f for _, f in starts),
+            s,
+            start,
+            stop,
+            bounds,
+            (),
+            self.settings.seed,
+        )
         scored = []
         for order, (base, cmap) in enumerate(screened):
-            if cmap.cells_start > a or cmap.cells_stop <= s:
+            if cmap.cells_start > a_min or cmap.cells_stop <= s:
                 continue
-            v = self.evaluator.segment_value(cmap, a, s, *self._weights)
-            scored.append((-v.objective, -v.output_state, order, base))
-        scored.sort(key=lambda item: item[:3])
+            _, value, _ = self._best(job, cmap)
+            scored.append((-value, order, base))
+        scored.sort(key=lambda item: item[:2])
         x0 = [np.clip(self.decision_of(b), bounds[:, 0], bounds[:, 1]) for *_, b in scored]
         if not x0:
             x0 = [bounds.mean(axis=1)]
-        return StageJob(
-            a, s, start, stop, bounds, tuple(x0[: max(n_starts, 1)]), self.settings.seed
-        )
+        return replace(job, x0=tuple(x0[: max(n_starts, 1)]))
+
+    def _best(self, job: StageJob, cmap: CapabilityMap) -> tuple[int, float, SegmentValue]:
+        """The best predecessor at one base: its index, ``f_p + J`` and its cost terms."""
+        best: tuple[int, float, SegmentValue] | None = None
+        for p, (a, offset) in enumerate(zip(job.start_cells, job.offsets, strict=True)):
+            v = self.evaluator.segment_value(cmap, a, job.end_cell, *self._weights)
+            total = offset + v.objective
+            if best is None or total > best[1]:
+                best = (p, total, v)
+        assert best is not None
+        return best
 
     def objective(self, job: StageJob) -> Callable[[FloatArray], float]:
         def f(x: FloatArray) -> float:
             cmap = self.evaluator.evaluate(self.base_of(x), job.range_start, job.range_stop)
-            return self.evaluator.segment_value(
-                cmap, job.start_cell, job.end_cell, *self._weights
-            ).objective
+            return self._best(job, cmap)[1]
 
         return f
 
@@ -263,7 +302,7 @@ class StageSolver:
         )
         base = self.base_of(res.x)
         cmap = self.evaluator.evaluate(base, job.range_start, job.range_stop)
-        value = self.evaluator.segment_value(cmap, job.start_cell, job.end_cell, *self._weights)
+        p, _, value = self._best(job, cmap)
         nodes = np.zeros(0, dtype=np.int64)
         q = np.zeros((0, self.evaluator.dof))
         if value.first_cell >= 0:
@@ -272,5 +311,5 @@ class StageSolver:
             rel = np.arange(value.first_cell, value.last_cell + 1) - off
             q = unwrap_path(cmap.q[rel, nodes], self.evaluator.wraps)
         return StageOutcome(
-            base, value, res.n_evals, res.status.value, nodes, q, cmap.cell_status.copy()
+            base, p, value, res.n_evals, res.status.value, nodes, q, cmap.cell_status.copy()
         )
