@@ -154,9 +154,16 @@ def _worker(length: float, memory: bool) -> dict[str, Any]:
 
 
 def bench_scaling(lengths: list[float], repeat: int) -> dict[str, Any]:
+    # Repeats run in rounds over all lengths (not all repeats of one length in a row), so
+    # a slow drift of the machine (other load, clock scaling) touches every length alike
+    # instead of bending the slope.
+    timings: dict[float, list[dict[str, Any]]] = {length: [] for length in lengths}
+    for _ in range(repeat):
+        for length in lengths:
+            timings[length].append(_worker(length, memory=False))
     rows = []
     for length in lengths:
-        timed = [_worker(length, memory=False) for _ in range(repeat)]
+        timed = timings[length]
         mem = _worker(length, memory=True)
         row = dict(timed[0])
         row["plan_s"] = statistics.median(r["plan_s"] for r in timed)
@@ -222,7 +229,8 @@ def markdown(results: dict[str, Any]) -> str:
         f"Log-log slope of plan CPU time over path length: **{sc['time_slope']:.3f}** "
         f"(wall time: {sc['wall_time_slope']:.3f}); of peak memory: "
         f"**{sc['memory_slope']:.3f}** (target ≤ 1.1 both). Times are medians of "
-        f"{results['scaling_repeats']} runs, each in a fresh process; CPU time is the "
+        f"{results['scaling_repeats']} runs, each in a fresh process, the repeats in rounds over "
+        "the lengths; CPU time is the "
         f"process's own (the planner is single-threaded), which other load on the machine "
         f"disturbs less than wall time. Peak memory is what "
         f"tracemalloc sees allocated by Python and numpy during the planning, on top of the "
