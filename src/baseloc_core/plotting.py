@@ -195,7 +195,7 @@ def plot_plan(
     ax.set_title(f"{title}: {len(plan.stages)} stops, {status}", fontsize=10)
     ax.grid(True, lw=0.3, alpha=0.5)
     fig.tight_layout()
-    fig.savefig(out)
+    fig.savefig(out, bbox_inches="tight", pad_inches=0.1)  # equal aspect leaves blank bands
     plt.close(fig)
 
 
