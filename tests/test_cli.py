@@ -79,6 +79,12 @@ def test_schema_is_json() -> None:
     assert proc.returncode == 0
     schema = json.loads(proc.stdout)
     assert {"robot", "task", "planner"} <= set(schema["properties"])
+    # a section without 'plugin' means its default plugin, in the schema as in the loader
+    variants = {
+        v["properties"]["plugin"]["const"]: v for v in schema["$defs"]["RobotSection"]["oneOf"]
+    }
+    assert "required" not in variants["analytic_3r"]
+    assert variants["pinocchio"]["required"] == ["plugin"]
 
 
 def test_ik_prints_every_solution() -> None:
@@ -126,3 +132,63 @@ def test_out_is_a_file(tmp_path: Path) -> None:
     target.write_text("keep me")
     assert_clean_error(run("run", "--out", str(target)), "exists and is not a folder")
     assert target.read_text() == "keep me"
+
+
+def test_bad_output_paths_are_input_errors(tmp_path: Path) -> None:
+    missing = tmp_path / "nodir"
+    assert_clean_error(
+        run("schema", "--out", str(missing / "s.json")), f"the folder '{missing}' of"
+    )
+    assert_clean_error(
+        run("export-urdf", "--out", str(missing / "a.urdf")), f"the folder '{missing}' of"
+    )
+    blocker = tmp_path / "afile"
+    blocker.write_text("keep me")
+    proc = run("run", "--quiet", "--out", str(blocker / "sub"))
+    assert_clean_error(proc, "cannot create the output folder")
+    assert "task cells" not in proc.stderr  # refused before any planning
+    assert blocker.read_text() == "keep me"
+
+
+def test_unknown_option_shows_the_commands_usage() -> None:
+    proc = run("run", "--bogus")
+    assert_clean_error(proc, "usage: baseloc run", "unrecognized arguments: --bogus")
+
+
+@pytest.mark.parametrize(
+    ("content", "fragment"),
+    [
+        (b"\xff\xfe\x00name: x\n", "not a text file in UTF-8"),
+        (b"   \n", "the file is empty"),
+        (
+            b"name: x\nname: y\ntask: {polyline: [[0, 0, 1], [1, 0, 1]]}\n",
+            "key 'name' appears twice in one mapping (first on line 1)",
+        ),
+        (
+            b"name: x\ntask: {polyline: [[0, 0, 1], [1, 0, .nan]]}\n",
+            "task.polyline[1][2]: nan is not a finite number",
+        ),
+    ],
+)
+def test_unreadable_files(tmp_path: Path, content: bytes, fragment: str) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_bytes(content)
+    assert_clean_error(run("validate", str(bad)), f"{bad}: ", fragment)
+
+
+def test_validate_sets_up_what_run_would(tmp_path: Path) -> None:
+    """Problems that only plugin set-up or file loading find are reported by validate
+    too, with the scenario file and the section."""
+    task = tmp_path / "missing_task.yaml"
+    task.write_text("name: x\ntask: {file: nothere.csv}\n")
+    assert_clean_error(run("validate", str(task)), f"{task}: task.file: ", "does not exist")
+    mesh = tmp_path / "mesh.yaml"
+    mesh.write_text(
+        "name: x\ntask: {polyline: [[0, 0, 1], [1, 0, 1]]}\n"
+        "environment: {obstacles: [{kind: mesh, file: part.stl}]}\n"
+    )
+    assert_clean_error(
+        run("validate", str(mesh)), f"{mesh}: environment: ", "primitives collision backend"
+    )
+    proc = run("validate", "--shape-only", str(mesh))
+    assert proc.returncode == 0, proc.stderr

@@ -59,17 +59,17 @@ def test_toml(tmp_path: Path) -> None:
         ),
         (
             lambda d: d["environment"]["obstacles"][0].update(colour="red"),
-            r"environment.obstacles\[0\].box.colour: unknown field; allowed fields here: name, "
+            r"environment.obstacles\[0\].colour: unknown field; allowed fields here: name, "
             r"kind, center, size, rpy",
         ),
         (
             lambda d: d["environment"]["obstacles"][1].update(radius=-1),
-            r"environment.obstacles\[1\].cylinder.radius: Input should be greater than 0 "
-            r"\(given: -1\)",
+            r"environment.obstacles\[1\].radius: Input should be greater than 0, given -1 "
+            r"\[this field: Radius, metres\]",
         ),
         (
             lambda d: d["optimizer"]["params"].update(n_starts=0),
-            r"optimizer.params.n_starts: Input should be greater than or equal to 1 \(given: 0\)",
+            r"optimizer.params.n_starts: Input should be greater than or equal to 1, given 0",
         ),
         (
             lambda d: d["optimizer"]["params"].update(restarts=2),
@@ -88,7 +88,35 @@ def test_toml(tmp_path: Path) -> None:
             lambda d: d["task"].update(file="p.csv"),
             r"task: give exactly one of 'polyline' and 'file'",
         ),
-        (lambda d: d.pop("name"), r"name: this field is required."),
+        (lambda d: d.pop("name"), r"name: this field is required \[this field: Short name"),
+        (
+            lambda d: d["environment"]["obstacles"][0].update(center=[1.0, 2.0]),
+            r"environment.obstacles\[0\].center: expected 3 numbers \[this field: Centre of the "
+            r"box in the world frame, metres\], given \[1.0, 2.0\]",
+        ),
+        (
+            lambda d: d["planner"].update(yaw_rad=float("inf")),
+            r"planner.yaw_rad: inf is not a finite number",
+        ),
+        (
+            lambda d: d["environment"]["obstacles"][1].update(center=[1.0, float("nan"), 0.0]),
+            r"environment.obstacles\[1\].center\[1\]: nan is not a finite number",
+        ),
+        (
+            lambda d: d["planner"].update(first_states_m=[]),
+            r"planner.first_states_m: List should have at least 1 item",
+        ),
+        (
+            lambda d: d["planner"].update(first_states_m=[4.0, -1.0]),
+            r"planner.first_states_m\[1\]: Input should be greater than 0, given -1.0",
+        ),
+        (
+            lambda d: (
+                d["optimizer"]["params"].update(n_starts=0),
+                d["encoder"]["params"].update(bogus=1),
+            ),
+            r"encoder.params.bogus: unknown field.* optimizer.params.n_starts: Input should be",
+        ),
         (
             lambda d: d["planner"].update(alpha_min_m=5.0, alpha_max_m=4.0),
             r"planner: alpha_min_m must not exceed alpha_max_m",

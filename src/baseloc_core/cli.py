@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 import traceback
@@ -18,6 +19,7 @@ from baseloc_core.errors import (
     EXIT_OK,
     BaselocError,
     ConfigError,
+    InternalError,
 )
 
 EXIT_CODES = f"""exit codes:
@@ -43,6 +45,41 @@ def _say(quiet: bool) -> Callable[[str], None]:
     return progress
 
 
+def _output_folder(out_dir: Path, option: str) -> None:
+    """Create ``out_dir`` (before any work is done) or say clearly why it cannot be."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ConfigError(f"{option}: '{out_dir}' exists and is not a folder; give a folder path.")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ConfigError(
+            f"{option}: cannot create the output folder '{out_dir}': "
+            f"{err.strerror or err}; give a folder you can write to."
+        ) from err
+    if not os.access(out_dir, os.W_OK):
+        raise ConfigError(
+            f"{option}: the output folder '{out_dir}' is not writable; give another --out."
+        )
+
+
+def _write_file(path_text: str, text: str, option: str) -> None:
+    """Write a user-named output file through a temporary file and a rename."""
+    from baseloc_core.results import write_atomic
+
+    path = Path(path_text)
+    if path.is_dir():
+        raise ConfigError(f"{option}: '{path}' is a folder; give a file name.")
+    if not path.parent.is_dir():
+        raise ConfigError(
+            f"{option}: the folder '{path.parent}' of '{path}' does not exist; create it "
+            f"or give another path."
+        )
+    try:
+        write_atomic(path, text)
+    except OSError as err:
+        raise ConfigError(f"{option}: cannot write '{path}': {err.strerror or err}.") from err
+
+
 def _load(file: str | None):  # type: ignore[no-untyped-def]
     from baseloc_core.config import load_scenario
     from baseloc_core.scenario import load_builtin
@@ -66,8 +103,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     progress = _say(args.quiet)
     scenario = _load(args.file)
     out_dir = Path(args.out) if args.out else (scenario.output.dir or Path("out") / scenario.name)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ConfigError(f"--out: '{out_dir}' exists and is not a folder; give a folder path.")
+    _output_folder(out_dir, "--out" if args.out else "output.dir")
     progress(f"scenario '{scenario.name}': building robot, collision world and task cells")
     t0 = time.perf_counter()
     run = Run.build(scenario)
@@ -80,7 +116,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         plan, run.robot, run.collision, run.cells, scenario.capability.continuity_gain_rad_per_m
     )
     plan.statistics["wall_time_s"]["verification"] = time.perf_counter() - t0
-    out_dir.mkdir(parents=True, exist_ok=True)
     document = plan_to_dict(plan, scenario.name, scenario.model_dump(mode="json"))
     document["verification"] = verification
     figures: list[str] = []
@@ -120,7 +155,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"  gap {g.t_start:.2f}-{g.t_end:.2f} m: {g.reason.label}: {g.detail}")
     print(f"wrote {out_dir}/plan.json, report.md" + (", " + ", ".join(figures) if figures else ""))
     if not verification["ok"]:
-        raise BaselocError(
+        raise InternalError(
             "the plan failed its own verification (see 'verification' in plan.json); "
             "this is a bug, please report it with the scenario file"
         )
@@ -129,12 +164,17 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     from baseloc_core.config import load_scenario
+    from baseloc_core.scenario import Run
 
     scenario = load_scenario(args.file)
+    cells = ""
+    if not args.shape_only:
+        run = Run.build(scenario)  # plugins set up, files read, collision world prepared
+        cells = f"; {len(run.cells)} task cells over {run.cells.path_length:.2f} m"
     print(
         f"{args.file}: valid scenario '{scenario.name}' (robot {scenario.robot.plugin}, "
         f"collision {scenario.collision.plugin}, encoder {scenario.encoder.plugin}, "
-        f"optimizer {scenario.optimizer.plugin}, planner {scenario.planner.kind})."
+        f"optimizer {scenario.optimizer.plugin}, planner {scenario.planner.kind}){cells}."
     )
     return EXIT_OK
 
@@ -144,7 +184,7 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
     text = json.dumps(json_schema(), indent=2)
     if args.out:
-        Path(args.out).write_text(text + "\n", encoding="utf-8")
+        _write_file(args.out, text + "\n", "--out")
     else:
         print(text)
     return EXIT_OK
@@ -225,15 +265,16 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
             f"models such as analytic_3r."
         )
     desc = robot.urdf()
+    if args.srdf and desc.srdf_xml is None:
+        raise ConfigError(f"robot '{robot.name}' has no SRDF to write; drop --srdf.")
     if args.out:
-        Path(args.out).write_text(desc.urdf_xml, encoding="utf-8")
+        _write_file(args.out, desc.urdf_xml, "--out")
         print(f"wrote {args.out} (tool frame '{desc.tool_frame}')")
     else:
         print(desc.urdf_xml)
     if args.srdf:
-        if desc.srdf_xml is None:
-            raise ConfigError(f"robot '{robot.name}' has no SRDF to write; drop --srdf.")
-        Path(args.srdf).write_text(desc.srdf_xml, encoding="utf-8")
+        assert desc.srdf_xml is not None
+        _write_file(args.srdf, desc.srdf_xml, "--srdf")
         print(f"wrote {args.srdf}")
     return EXIT_OK
 
@@ -248,6 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"baseloc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser.set_defaults(subparsers=sub.choices)
 
     def add(name: str, help_: str) -> argparse.ArgumentParser:
         return sub.add_parser(
@@ -273,8 +315,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.set_defaults(func=cmd_run)
 
-    p = add("validate", "Check a scenario file: its shape, and every plugin's params.")
+    p = add(
+        "validate",
+        "Check a scenario file: its shape and every plugin's params, then set everything "
+        "up as run would (plugins, robot and mesh files, task file, collision world, task "
+        "cells) without planning.",
+    )
     p.add_argument("file", help="scenario file (YAML or TOML)")
+    p.add_argument(
+        "--shape-only",
+        action="store_true",
+        help="check the file's fields and plugin params only (fast; loads no robot or mesh)",
+    )
     p.set_defaults(func=cmd_validate)
 
     p = add("schema", "Print the JSON Schema of scenario files (installed plugins included).")
@@ -319,7 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``baseloc`` console script; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    args, extra = parser.parse_known_args(list(sys.argv[1:] if argv is None else argv))
+    if extra:  # the command's own usage, not the top-level one
+        args.subparsers[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         code = int(args.func(args))
     except BaselocError as err:

@@ -17,12 +17,12 @@ from typing import Any, Literal
 import numpy as np
 import pydantic
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PrivateAttr, model_validator
 
 from baseloc_core.environment import Environment, Footprint, MeshObstacle, PointCloudObstacle
 from baseloc_core.errors import ConfigError, PluginError
 from baseloc_core.types import TaskPath, rpy_matrix
-from baseloc_core.validation import describe
+from baseloc_core.validation import describe, dotted
 
 Vec3 = tuple[float, float, float]
 
@@ -30,7 +30,7 @@ SCHEMA_VERSION = 1
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class PluginSection(_Section):
@@ -117,8 +117,10 @@ class PlannerSection(_Section):
     """
 
     kind: Literal["dp", "greedy"] = Field("dp", description="Multistage DP or greedy stages.")
-    first_states_m: list[float] | None = Field(
-        None, description="Stage-1 input states (segment ends), metres of arc length."
+    first_states_m: list[PositiveFloat] | None = Field(
+        None,
+        min_length=1,
+        description="Stage-1 input states (segment ends), metres of arc length, each > 0.",
     )
     alpha_min_m: float | None = Field(
         None, gt=0, description="Smallest increment of next states over max output, metres."
@@ -170,7 +172,9 @@ class OutputSection(_Section):
 class Scenario(_Section):
     """A whole planning problem and how to solve it."""
 
-    version: Literal[1] = Field(1, description="Scenario file format version.")
+    version: Literal[1] = Field(
+        1, description="Scenario file format version (an integer, unitless; only 1 exists)."
+    )
     name: str = Field(description="Short name of the scenario (used for output folders).")
     description: str = Field("", description="Free text.")
     seed: int = Field(
@@ -188,6 +192,13 @@ class Scenario(_Section):
     planner: PlannerSection = Field(default_factory=PlannerSection)
     output: OutputSection = Field(default_factory=OutputSection)
 
+    _source: str = PrivateAttr("<scenario>")
+
+    @property
+    def source(self) -> str:
+        """Where the scenario came from (its file name), for error messages."""
+        return self._source
+
 
 PLUGIN_SECTIONS: dict[str, str] = {
     "robot": "baseloc.kinematic_models",
@@ -197,6 +208,14 @@ PLUGIN_SECTIONS: dict[str, str] = {
     "planner.executor": "baseloc.executors",
 }
 """Dotted path of every plugin section and the entry-point group it names."""
+
+_SECTION_MODELS: dict[str, type[PluginSection]] = {
+    "robot": RobotSection,
+    "collision": CollisionSection,
+    "encoder": EncoderSection,
+    "optimizer": OptimizerSection,
+    "planner.executor": ExecutorSection,
+}
 
 
 # ------------------------------------------------------------------------------ errors
@@ -215,6 +234,41 @@ def format_validation_error(
 # ------------------------------------------------------------------------------ loading
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """A safe YAML loader that refuses a key given twice in one mapping (plain PyYAML
+    keeps the last one silently)."""
+
+
+def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict[Any, Any]:
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node)
+        try:
+            hashable = key in seen
+        except TypeError:
+            continue  # an unhashable key fails in construct_mapping with its own message
+        if hashable:
+            raise yaml.constructor.ConstructorError(
+                None,
+                None,
+                f"key '{key}' appears twice in one mapping (first on line {seen[key]}); keep one",
+                key_node.start_mark,
+            )
+        seen[key] = key_node.start_mark.line + 1
+    return loader.construct_mapping(node)
+
+
+_UniqueKeyLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+    _construct_mapping,
+)
+
+
+def read_yaml(text: str) -> Any:
+    """Parse YAML text with the safe loader, refusing duplicate keys."""
+    return yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader subclass: safe
+
+
 def _read_document(path: Path) -> Any:
     if not path.is_file():
         raise ConfigError(
@@ -222,12 +276,26 @@ def _read_document(path: Path) -> Any:
             f"YAML (.yaml, .yml) or TOML (.toml) scenario, e.g. examples/paper_1996.yaml."
         )
     suffix = path.suffix.lower()
-    text = path.read_text(encoding="utf-8")
+    if suffix not in (".yaml", ".yml", ".toml"):
+        raise ConfigError(f"{path}: unknown scenario format '{suffix}'; use .yaml, .yml or .toml.")
     try:
-        if suffix in (".yaml", ".yml"):
-            return yaml.safe_load(text)
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(
+            f"{path}: not a text file in UTF-8 (byte {err.start} cannot be decoded); a "
+            f"scenario is a YAML or TOML text file."
+        ) from err
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot be read: {err.strerror or err}.") from err
+    if not text.strip():
+        raise ConfigError(
+            f"{path}: the file is empty; a scenario needs at least 'name' and 'task' "
+            f"(see examples/paper_1996.yaml)."
+        )
+    try:
         if suffix == ".toml":
             return tomllib.loads(text)
+        return read_yaml(text)
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -237,7 +305,26 @@ def _read_document(path: Path) -> Any:
         ) from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}. Fix the syntax and try again.") from err
-    raise ConfigError(f"{path}: unknown scenario format '{suffix}'; use .yaml, .yml or .toml.")
+
+
+Loc = tuple[int | str, ...]
+
+
+def _non_finite(data: Any, loc: Loc = ()) -> tuple[Loc, float] | None:
+    """The location and value of the first infinite or NaN number in a document."""
+    if isinstance(data, float) and not np.isfinite(data):
+        return loc, data
+    if isinstance(data, dict):
+        items: Any = data.items()
+    elif isinstance(data, list | tuple):
+        items = enumerate(data)
+    else:
+        return None
+    for key, value in items:
+        found = _non_finite(value, (*loc, key))
+        if found is not None:
+            return found
+    return None
 
 
 def parse_scenario(data: Any, source: str, base_dir: Path) -> Scenario:
@@ -247,11 +334,18 @@ def parse_scenario(data: Any, source: str, base_dir: Path) -> Scenario:
             f"{source}: a scenario must be a mapping of sections (robot, task, ...), "
             f"not {type(data).__name__}."
         )
+    bad = _non_finite(data)
+    if bad is not None:
+        raise ConfigError(
+            f"{source}: invalid scenario: {dotted(bad[0])}: {bad[1]} is not a finite number; "
+            f"every number in a scenario must be finite (metres, radians, counts)."
+        )
     try:
         scenario = Scenario.model_validate(data)
     except pydantic.ValidationError as err:
         raise ConfigError(format_validation_error(err, source, model=Scenario)) from err
     scenario = _resolve_files(scenario, base_dir)
+    scenario._source = source
     validate_plugin_params(scenario, source)
     return scenario
 
@@ -297,23 +391,26 @@ def section(scenario: Scenario, dotted: str) -> PluginSection:
 
 
 def validate_plugin_params(scenario: Scenario, source: str) -> None:
-    """Second phase: each plugin section's params against the plugin's own ``Params``."""
+    """Second phase: each plugin section's params against the plugin's own ``Params``.
+
+    Every plugin section is checked; the error lists the problems of all of them.
+    """
     from baseloc_core.registry import plugin_class
 
-    for dotted, group in PLUGIN_SECTIONS.items():
-        sec = section(scenario, dotted)
+    problems: list[str] = []
+    for dotted_path, group in PLUGIN_SECTIONS.items():
+        sec = section(scenario, dotted_path)
         try:
             cls = plugin_class(group, sec.plugin)
         except PluginError as err:
-            raise ConfigError(f"{source}: {dotted}.plugin: {err}") from err
+            problems.append(f"{dotted_path}.plugin: {err}")
+            continue
         try:
             cls.Params.model_validate(sec.params)
         except pydantic.ValidationError as err:
-            raise ConfigError(
-                format_validation_error(
-                    err, source, prefix=(*dotted.split("."), "params"), model=cls.Params
-                )
-            ) from err
+            problems.append(describe(err, (*dotted_path.split("."), "params"), cls.Params))
+    if problems:
+        raise ConfigError(f"{source}: invalid scenario: {' '.join(problems)}")
 
 
 # ------------------------------------------------------------------------------- task
@@ -371,8 +468,9 @@ def json_schema() -> dict[str, Any]:
 
     schema = Scenario.model_json_schema()
     defs = schema.setdefault("$defs", {})
-    for dotted, group in PLUGIN_SECTIONS.items():
+    for dotted_path, group in PLUGIN_SECTIONS.items():
         variants = []
+        default = _SECTION_MODELS[dotted_path].model_fields["plugin"].default
         for name in available(group):
             try:
                 cls = plugin_class(group, name)
@@ -381,19 +479,13 @@ def json_schema() -> dict[str, Any]:
             params_schema = cls.Params.model_json_schema(ref_template="#/$defs/{model}")
             for key, sub in params_schema.pop("$defs", {}).items():
                 defs.setdefault(key, sub)
-            variants.append(
-                {
-                    "properties": {"plugin": {"const": name}, "params": params_schema},
-                    "required": ["plugin"],
-                }
-            )
-        section_def = {
-            "robot": "RobotSection",
-            "collision": "CollisionSection",
-            "encoder": "EncoderSection",
-            "optimizer": "OptimizerSection",
-            "planner.executor": "ExecutorSection",
-        }[dotted]
+            variant: dict[str, Any] = {
+                "properties": {"plugin": {"const": name}, "params": params_schema}
+            }
+            if name != default:  # a section without 'plugin' means the default plugin
+                variant["required"] = ["plugin"]
+            variants.append(variant)
+        section_def = _SECTION_MODELS[dotted_path].__name__
         if section_def in defs and variants:
             defs[section_def]["oneOf"] = variants
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"

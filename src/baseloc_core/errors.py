@@ -22,6 +22,13 @@ class BaselocError(Exception):
     exit_code = EXIT_BAD_INPUT
 
 
+class InternalError(BaselocError):
+    """baseloc found a bug in itself (e.g. a plan failing its own verification); the
+    message says what and asks for a report. Exit code 1, like any internal error."""
+
+    exit_code = EXIT_INTERNAL
+
+
 class ConfigError(BaselocError):
     """A scenario file, or a value in it, is invalid."""
 

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -31,6 +33,14 @@ _GAP_COLOURS = {
     "branch_break": "#ff7f0e",
     "base_infeasible": "#8c564b",
 }
+
+
+def _save(fig: Any, out: Path, **kwargs: Any) -> None:
+    """Save a figure through a temporary file and a rename, so an interrupted run never
+    leaves a truncated PNG where a good one was."""
+    tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
+    fig.savefig(tmp, **kwargs)
+    os.replace(tmp, out)
 
 
 def _stage_colours(n: int) -> list[tuple[float, float, float, float]]:
@@ -195,7 +205,7 @@ def plot_plan(
     ax.set_title(f"{title}: {len(plan.stages)} stops, {status}", fontsize=10)
     ax.grid(True, lw=0.3, alpha=0.5)
     fig.tight_layout()
-    fig.savefig(out, bbox_inches="tight", pad_inches=0.1)  # equal aspect leaves blank bands
+    _save(fig, out, bbox_inches="tight", pad_inches=0.1)  # equal aspect leaves blank bands
     plt.close(fig)
 
 
@@ -236,7 +246,7 @@ def plot_coverage(plan: Plan, title: str, out: Path) -> None:
     )
     ax.grid(True, axis="x", lw=0.3)
     fig.tight_layout()
-    fig.savefig(out)
+    _save(fig, out)
     plt.close(fig)
 
 
@@ -257,5 +267,5 @@ def plot_joints(plan: Plan, t_ref: FloatArray, title: str, out: Path) -> None:
     axes[-1, 0].set_xlabel("arc length t (m)")
     axes[0, 0].set_title(f"{title}: joint path per stage", fontsize=10)
     fig.tight_layout()
-    fig.savefig(out)
+    _save(fig, out)
     plt.close(fig)

@@ -8,15 +8,16 @@ run from the scenario (``run_stage_jobs_remote``) and keep it for later jobs.
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
 from baseloc_core.capability import CapabilityEvaluator, ContinuityRule
-from baseloc_core.config import Scenario, load_task_path, parse_scenario
-from baseloc_core.errors import ConfigError
+from baseloc_core.config import Scenario, load_task_path, parse_scenario, read_yaml
+from baseloc_core.errors import BaselocError, ConfigError
 from baseloc_core.interfaces import (
     CollisionBackend,
     ExecutorFactory,
@@ -42,10 +43,24 @@ def builtin_scenario_path(name: str = DEFAULT_SCENARIO) -> Path:
 
 def load_builtin(name: str = DEFAULT_SCENARIO) -> Scenario:
     """The built-in scenario ``name`` (default: the paper's simulation study)."""
-    import yaml
-
     path = builtin_scenario_path(name)
-    return parse_scenario(yaml.safe_load(path.read_text()), f"<built-in {name}>", path.parent)
+    return parse_scenario(read_yaml(path.read_text()), f"<built-in {name}>", path.parent)
+
+
+@contextmanager
+def _in_section(scenario: Scenario, where: str) -> Iterator[None]:
+    """Prefix a user-facing error raised inside with the scenario's file and section."""
+    try:
+        yield
+    except BaselocError as err:
+        msg = str(err)
+        if msg.startswith(scenario.source):
+            raise
+        head = where.split(".")[0]
+        placed = msg.startswith((f"{where}:", f"{where}.", f"{head}."))
+        context = "" if placed else f"{where}: "
+        err.args = (f"{scenario.source}: {context}{msg}",)  # same error, with its place
+        raise
 
 
 @dataclass
@@ -65,32 +80,47 @@ class Run:
 
     @classmethod
     def build(cls, scenario: Scenario) -> Run:
-        """Load the plugins, encode the task and prepare collision checking."""
-        robot: KinematicModel = load_plugin(
-            "baseloc.kinematic_models", scenario.robot.plugin, scenario.robot.params
-        )
-        collision: CollisionBackend = load_plugin(
-            "baseloc.collision_backends", scenario.collision.plugin, scenario.collision.params
-        )
-        encoder: SpaceEncoder = load_plugin(
-            "baseloc.space_encoders", scenario.encoder.plugin, scenario.encoder.params
-        )
-        optimizer: StageOptimizer = load_plugin(
-            "baseloc.stage_optimizers", scenario.optimizer.plugin, scenario.optimizer.params
-        )
-        executor: ExecutorFactory = load_plugin(
-            "baseloc.executors",
-            scenario.planner.executor.plugin,
-            scenario.planner.executor.params,
-        )
-        collision.prepare(robot, scenario.robot.footprint, scenario.environment)
-        path = load_task_path(scenario.task)
-        if path.rotations is None and robot.task_mode == "pose":
-            raise ConfigError(
-                f"task: robot '{robot.name}' is in pose mode but the task gives no tool "
-                f"orientation; set task.tool_rpy or add roll, pitch, yaw columns to task.file."
+        """Load the plugins, encode the task and prepare collision checking.
+
+        A problem found on the way (an unknown robot name, a missing mesh or task file, an
+        obstacle a backend cannot check, ...) is a :class:`ConfigError` or
+        :class:`PluginError` whose message starts with the scenario's file and the section
+        it comes from.
+        """
+        with _in_section(scenario, "robot.params"):
+            robot: KinematicModel = load_plugin(
+                "baseloc.kinematic_models", scenario.robot.plugin, scenario.robot.params
             )
-        cells = encoder.encode(path)
+        with _in_section(scenario, "collision.params"):
+            collision: CollisionBackend = load_plugin(
+                "baseloc.collision_backends", scenario.collision.plugin, scenario.collision.params
+            )
+        with _in_section(scenario, "encoder.params"):
+            encoder: SpaceEncoder = load_plugin(
+                "baseloc.space_encoders", scenario.encoder.plugin, scenario.encoder.params
+            )
+        with _in_section(scenario, "optimizer.params"):
+            optimizer: StageOptimizer = load_plugin(
+                "baseloc.stage_optimizers", scenario.optimizer.plugin, scenario.optimizer.params
+            )
+        with _in_section(scenario, "planner.executor.params"):
+            executor: ExecutorFactory = load_plugin(
+                "baseloc.executors",
+                scenario.planner.executor.plugin,
+                scenario.planner.executor.params,
+            )
+        with _in_section(scenario, "environment"):
+            collision.prepare(robot, scenario.robot.footprint, scenario.environment)
+        with _in_section(scenario, "task"):
+            path = load_task_path(scenario.task)
+            if path.rotations is None and robot.task_mode == "pose":
+                raise ConfigError(
+                    f"robot '{robot.name}' is in pose mode but the task gives no tool "
+                    f"orientation; set task.tool_rpy or add roll, pitch, yaw columns to "
+                    f"task.file."
+                )
+        with _in_section(scenario, "encoder.params"):
+            cells = encoder.encode(path)
         cap = scenario.capability
         evaluator = CapabilityEvaluator(
             robot,

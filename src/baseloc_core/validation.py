@@ -8,6 +8,7 @@ from typing import Any
 
 import pydantic
 from pydantic import BaseModel
+from pydantic.fields import FieldInfo
 
 
 def dotted(loc: tuple[int | str, ...]) -> str:
@@ -57,28 +58,88 @@ def allowed_fields(model: type[BaseModel], loc: tuple[int | str, ...]) -> list[s
     return list(current[0].model_fields) if len(current) == 1 else []
 
 
+def _tuple_length(annotation: Any) -> int | None:
+    """The length of the first fixed-length tuple type inside an annotation."""
+    if typing.get_origin(annotation) is tuple:
+        args = typing.get_args(annotation)
+        if args and args[-1] is not Ellipsis:
+            return len(args)
+    for arg in typing.get_args(annotation):
+        n = _tuple_length(arg)
+        if n is not None:
+            return n
+    return None
+
+
+def _resolve(
+    model: type[BaseModel] | None, loc: tuple[int | str, ...]
+) -> tuple[tuple[int | str, ...], FieldInfo | None]:
+    """The location as the user wrote it (without the tags pydantic adds for discriminated
+    union members) and the field it ends in (the last named field on the way)."""
+    if model is None:
+        return loc, None
+    current: list[type[BaseModel]] = [model]
+    shown: list[int | str] = []
+    field: FieldInfo | None = None
+    for part in loc:
+        if isinstance(part, int):
+            shown.append(part)
+            continue
+        found = [m.model_fields[part] for m in current if part in m.model_fields]
+        if found:
+            field = found[0]
+            shown.append(part)
+            current = _step(current, part)
+            continue
+        tagged = _step(current, part)
+        if tagged is not current:
+            current = tagged  # a union tag: not a key of the file
+            continue
+        shown.append(part)
+    return tuple(shown), field
+
+
+def _about(field: FieldInfo | None) -> str:
+    """`` (this field: <description>)`` when the field has a description."""
+    if field is None or not field.description:
+        return ""
+    return f" [this field: {field.description.rstrip('.')}]"
+
+
+def _given(value: Any) -> str:
+    text = json.dumps(value, default=str)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def describe(
     err: pydantic.ValidationError,
     prefix: tuple[int | str, ...] = (),
     model: type[BaseModel] | None = None,
 ) -> str:
     """The errors of ``err`` as sentences, with ``prefix`` before every location."""
-    lines = []
+    lines: list[str] = []
     for e in err.errors():
-        loc = prefix + tuple(e["loc"])
-        path = dotted(loc) or "(top level)"
+        loc, field = _resolve(model, tuple(e["loc"]))
+        if e["type"] == "missing" and loc and isinstance(loc[-1], int):
+            # a fixed-length tuple given too few items: report the tuple, not its slot
+            n = _tuple_length(field.annotation) if field is not None else None
+            expected = f"{n} numbers" if n is not None else "more items"
+            line = (
+                f"{dotted(prefix + loc[:-1])}: expected {expected}{_about(field)}, "
+                f"given {_given(e.get('input'))}."
+            )
+            if line not in lines:
+                lines.append(line)
+            continue
+        path = dotted(prefix + loc) or "(top level)"
         if e["type"] == "extra_forbidden":
             allowed = allowed_fields(model, tuple(e["loc"])) if model is not None else []
             hint = f"; allowed fields here: {', '.join(allowed)}" if allowed else ""
             lines.append(f"{path}: unknown field{hint}.")
             continue
         if e["type"] == "missing":
-            lines.append(f"{path}: this field is required.")
+            lines.append(f"{path}: this field is required{_about(field)}.")
             continue
-        given = e.get("input")
-        given_txt = json.dumps(given, default=str)
-        if len(given_txt) > 80:
-            given_txt = given_txt[:77] + "..."
         msg = e["msg"].removeprefix("Value error, ")
-        lines.append(f"{path}: {msg} (given: {given_txt}).")
+        lines.append(f"{path}: {msg}, given {_given(e.get('input'))}{_about(field)}.")
     return " ".join(lines)
