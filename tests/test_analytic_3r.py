@@ -682,6 +682,27 @@ def test_urdf_matches_forward_and_geometry(case: str) -> None:
     assert pairs == set(m.geometry().self_collision_pairs)
 
 
+def test_urdf_full_turn_joints_are_continuous() -> None:
+    """A range of 2 pi or more is a continuous joint in the URDF (Pinocchio: nq = 2, cos
+    and sin), so angles beyond pi, as the planner's unwrapped joint paths have, are legal
+    configurations of the export too."""
+    pin = pytest.importorskip("pinocchio")
+    m = model({"joint_lower": [-math.pi, -1.0, 0.0], "joint_upper": [math.pi, 1.0, 2 * math.pi]})
+    description = m.urdf()
+    pmodel = pin.buildModelFromXML(description.urdf_xml)
+    assert [pmodel.joints[i].nq for i in range(1, 4)] == [2, 1, 2]
+    np.testing.assert_allclose(pmodel.lowerPositionLimit[2], -1.0)
+    np.testing.assert_allclose(pmodel.upperPositionLimit[2], 1.0)
+    data = pmodel.createData()
+    tool = pmodel.getFrameId(description.tool_frame)
+    for q in ([3.86, 0.5, 3.25], [-4.0, -1.0, 7.0]):
+        cs = [math.cos(q[0]), math.sin(q[0]), q[1], math.cos(q[2]), math.sin(q[2])]
+        pin.framesForwardKinematics(pmodel, data, np.array(cs))
+        np.testing.assert_allclose(
+            data.oMf[tool].homogeneous, m.forward(np.array([q]))[0], atol=1e-12
+        )
+
+
 def test_extent_bounds_every_capsule_point() -> None:
     rng = np.random.default_rng(77)
     for structure in STRUCTURES:

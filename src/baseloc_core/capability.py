@@ -4,8 +4,8 @@ For a base pose b, every task cell gets all its IK solutions; the collision-free
 the nodes of a graph; nodes of consecutive cells are joined when the arm can pass from one
 to the other without a jump (t-connectivity, Wenger & Chedmail 1991):
 
-* every joint moves by at most ``continuity_gain_rad_per_m`` x cell size (joints whose
-  range spans a full turn are compared modulo 2 pi);
+* every joint moves by at most ``continuity_gain_rad_per_m`` x cell size (continuous
+  joints, whose range spans a full turn, are compared modulo 2 pi);
 * the Jacobian determinant keeps its sign, where the model reports it (a change of sign
   means a singularity lies between the two configurations). The sign is never used as a
   posture label: the paper's arm is cuspidal;
@@ -37,6 +37,7 @@ from baseloc_core.types import (
     IntArray,
     NodeStatus,
     TaskCells,
+    continuous_joints,
     invert_transform,
 )
 
@@ -88,8 +89,10 @@ class SegmentValue:
 
 
 def wraps_full_turn(lower: FloatArray, upper: FloatArray) -> np.ndarray:
-    """Per joint: True when its range spans a full turn (compared modulo 2 pi)."""
-    return np.asarray((upper - lower) >= TWO_PI - 1e-9)
+    """Per joint: True when its range spans a full turn, i.e. the joint is continuous
+    (``baseloc_core.types.continuous_joints``): compared modulo 2 pi and unwrapped along
+    joint paths, which may then leave ``[lower, upper]``."""
+    return continuous_joints(lower, upper)
 
 
 def joint_step(qa: FloatArray, qb: FloatArray, wraps: np.ndarray) -> FloatArray:

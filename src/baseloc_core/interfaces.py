@@ -145,7 +145,14 @@ class KinematicModel(Plugin):
     @property
     @abc.abstractmethod
     def joint_limits(self) -> tuple[FloatArray, FloatArray]:
-        """``(lower, upper)`` joint limits, each ``(dof,)``, radians."""
+        """``(lower, upper)`` joint limits, each ``(dof,)``, radians.
+
+        A joint whose range spans a full turn (``upper - lower >= 2 pi``) is continuous
+        (``baseloc_core.types.continuous_joints``): the framework compares its angles
+        modulo 2 pi and unwraps it along joint paths, which may then leave ``[lower,
+        upper]``; a model that exports URDF writes it as a ``continuous`` joint. Narrower
+        ranges are hard limits.
+        """
 
     @property
     @abc.abstractmethod

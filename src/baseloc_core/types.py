@@ -11,6 +11,10 @@ Conventions used throughout baseloc
   forward kinematics and link frames are all expressed in A.
 * Homogeneous transforms are ``(4, 4)`` float arrays; a batch of them is ``(..., 4, 4)``.
 * Joint vectors are ``(dof,)``; batches are ``(m, dof)``.
+* A revolute joint whose limits span a full turn (``upper - lower >= 2 pi``) is
+  **continuous** (``continuous_joints``): it turns without stops, its angles are compared
+  modulo 2 pi, and a joint path unwrapped along a task may leave ``[lower, upper]``.
+  Joints with a narrower range are limited: every angle of a plan stays within them.
 
 Everything here is plain data: no plugin, no Pinocchio, no heavy import.
 """
@@ -28,6 +32,12 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 UIntArray = NDArray[np.uint64]
+
+
+def continuous_joints(lower: FloatArray, upper: FloatArray) -> BoolArray:
+    """Per joint: True when its limits ``(dof,)`` (radians) span a full turn, so that the
+    joint is continuous (see the conventions above); 1e-9 rad of rounding is allowed."""
+    return np.asarray(np.asarray(upper) - np.asarray(lower) >= 2.0 * np.pi - 1e-9)
 
 
 def rot_z(angle: float) -> FloatArray:

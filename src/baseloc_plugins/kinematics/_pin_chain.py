@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baseloc_core.types import BoolArray, FloatArray
+from baseloc_core.types import BoolArray, FloatArray, continuous_joints
 
 TWO_PI = 2.0 * math.pi
 
@@ -95,8 +95,9 @@ class SerialChain:
 
     @property
     def wraps(self) -> BoolArray:
-        """``(n,)`` bool: angle joints whose range spans a full turn."""
-        return np.asarray(self.revolute & ((self.upper - self.lower) >= TWO_PI - 1e-9))
+        """``(n,)`` bool: angle joints whose range spans a full turn (continuous joints, in
+        the sense of ``baseloc_core.types.continuous_joints``)."""
+        return np.asarray(self.revolute & continuous_joints(self.lower, self.upper))
 
     def reach_bound(self) -> float:
         """An upper bound of the tool point's distance from the origin of A, metres.

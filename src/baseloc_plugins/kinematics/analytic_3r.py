@@ -58,6 +58,7 @@ from baseloc_core.types import (
     RobotGeometry,
     ShapeKind,
     UrdfDescription,
+    continuous_joints,
 )
 
 Vec3 = tuple[float, float, float]
@@ -380,10 +381,18 @@ class Analytic3R(KinematicModel):
             "Default zeros.",
         )
         joint_lower: Vec3 = Field(
-            (-math.pi, -math.pi, -math.pi), description="Lower joint limits, radians."
+            (-math.pi, -math.pi, -math.pi),
+            description="Lower joint limits [q1, q2, q3], radians. A joint whose range "
+            "joint_upper - joint_lower is at least 2 pi (as the default [-pi, pi]) is "
+            "continuous: it turns without stops, its angles are compared modulo 2 pi, a "
+            "planned joint path may unwind beyond the limits, and the URDF export writes "
+            "it as type 'continuous'. A narrower range is a hard limit that every IK "
+            "solution and every planned joint angle respects.",
         )
         joint_upper: Vec3 = Field(
-            (math.pi, math.pi, math.pi), description="Upper joint limits, radians."
+            (math.pi, math.pi, math.pi),
+            description="Upper joint limits [q1, q2, q3], radians; a range of 2 pi or more "
+            "makes the joint continuous (see joint_lower).",
         )
         link_radius_m: float = Field(
             0.05, gt=0.0, description="Radius of the capsule around every link segment, metres."
@@ -464,6 +473,7 @@ class Analytic3R(KinematicModel):
         self._base = base
         self._lower = np.array(p.joint_lower, dtype=float)
         self._upper = np.array(p.joint_upper, dtype=float)
+        self._continuous = continuous_joints(self._lower, self._upper)
 
         # Constant transforms between joint frames (see module docstring):
         # J1 = B Rz(q1);  J_i = J_{i-1} O_i Rz(q_i);  tool = J3 O_tool, with
@@ -641,7 +651,8 @@ class Analytic3R(KinematicModel):
 
     @property
     def joint_limits(self) -> tuple[FloatArray, FloatArray]:
-        """``(lower, upper)`` joint limits, each ``(3,)``, radians."""
+        """``(lower, upper)`` joint limits, each ``(3,)``, radians; a joint whose range spans
+        2 pi or more is continuous (``baseloc_core.types.continuous_joints``)."""
         p = self._p
         return np.array(p.joint_lower, dtype=float), np.array(p.joint_upper, dtype=float)
 
@@ -1058,9 +1069,11 @@ class Analytic3R(KinematicModel):
 
     def urdf(self) -> UrdfDescription:
         """The arm as URDF: links ``link0`` (A) .. ``link3`` (the joint frames of
-        ``link_frames``), revolute joints ``joint1``..``joint3`` whose angle is q (theta
-        offsets folded into the fixed origins), a fixed ``tool`` frame at the tool point
-        with the rotation of ``forward``, joint limits and aluminium-rod inertias.
+        ``link_frames``), joints ``joint1``..``joint3`` whose angle is q (theta offsets
+        folded into the fixed origins), a fixed ``tool`` frame at the tool point with the
+        rotation of ``forward``, and aluminium-rod inertias. A joint whose limits span 2 pi
+        or more is ``continuous`` (no position limits, as the planner treats it); the others
+        are ``revolute`` with the limits of ``joint_lower`` / ``joint_upper``.
 
         Each capsule of ``geometry()`` is a ``<cylinder>`` collision marked as a capsule by
         the ``<collision_checking><capsule name=...>`` link extension, which Pinocchio's URDF
@@ -1123,14 +1136,16 @@ class Analytic3R(KinematicModel):
         for i, (transform, roll, yaw) in enumerate(origins):
             child = f"link{i + 1}" if i < 3 else "tool"
             name = f"joint{i + 1}" if i < 3 else "tool_joint"
-            kind = "revolute" if i < 3 else "fixed"
+            kind = "fixed" if i == 3 else "continuous" if self._continuous[i] else "revolute"
             lines += [
                 f'  <joint name="{name}" type="{kind}">',
                 f'    <parent link="link{i}"/>',
                 f'    <child link="{child}"/>',
                 f"    {self._origin(transform, roll, yaw)}",
             ]
-            if i < 3:
+            if kind == "continuous":  # no position limits: the joint turns freely
+                lines += ['    <axis xyz="0 0 1"/>', '    <limit effort="100.0" velocity="1.0"/>']
+            elif kind == "revolute":
                 lines += [
                     '    <axis xyz="0 0 1"/>',
                     f'    <limit lower="{float(self._lower[i])!r}" '

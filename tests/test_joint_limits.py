@@ -1,0 +1,138 @@
+"""Joint limits end to end: continuous joints (a range of 2 pi or more) and hard limits.
+
+``analytic_3r`` treats a joint whose range spans a full turn as continuous: the planner
+compares it modulo 2 pi and unwraps it along a stage, and ``urdf()`` writes it as a
+``continuous`` joint. A narrower range is a hard limit that every planned joint angle
+respects. The scenario: an arc of 5.8 rad around a base confined to a small floor region,
+so that joint 1 has to sweep more than its [-2, 2] rad range.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from baseloc_core.config import parse_scenario
+from baseloc_core.scenario import Run
+from baseloc_core.types import Plan, continuous_joints
+from baseloc_core.verify import verify_plan
+
+NARROW_Q1 = ([-2.0, -math.pi, -math.pi], [2.0, math.pi, math.pi])
+FREE = ([-math.pi] * 3, [math.pi] * 3)
+
+
+def _scenario(lower: list[float], upper: list[float]) -> dict[str, Any]:
+    angles = np.linspace(-2.9, 2.9, 59)
+    arc = [[3.0 * math.cos(a), 3.0 * math.sin(a), 1.2] for a in angles]
+    return {
+        "name": "arc",
+        "robot": {
+            "plugin": "analytic_3r",
+            "params": {
+                "preset": "wenger_orthogonal",
+                "link_radius_m": 0.1,
+                "mount": {"xyz_m": [0, 0, 1.2]},
+                "joint_lower": lower,
+                "joint_upper": upper,
+            },
+        },
+        "environment": {
+            "obstacles": [],
+            "floor_region": {"polygon": [[-0.6, -0.6], [0.6, -0.6], [0.6, 0.6], [-0.6, 0.6]]},
+        },
+        "task": {"polyline": arc},
+        "encoder": {"plugin": "octree", "params": {"cell_size_m": 0.25}},
+        "planner": {"evaluations_per_state": 30, "screening_points": 12},
+    }
+
+
+def _plan(limits: tuple[list[float], list[float]]) -> tuple[Run, Plan]:
+    run = Run.build(parse_scenario(_scenario(*limits), "<joint limits>", Path(".")))
+    return run, run.plan()
+
+
+@pytest.fixture(scope="module")
+def narrow() -> tuple[Run, Plan]:
+    return _plan(NARROW_Q1)
+
+
+def test_every_planned_joint_angle_is_within_narrow_limits(narrow: tuple[Run, Plan]) -> None:
+    run, plan = narrow
+    assert plan.complete and len(plan.stages) >= 2  # one base cannot sweep 5.8 rad
+    lower, upper = run.robot.joint_limits
+    assert continuous_joints(lower, upper).tolist() == [False, True, True]
+    for st in plan.stages:
+        assert np.all(st.joint_path[:, 0] >= -2.0) and np.all(st.joint_path[:, 0] <= 2.0)
+    check = verify_plan(
+        plan, run.robot, run.collision, run.cells, run.scenario.capability.continuity_gain_rad_per_m
+    )
+    assert check["ok"] and all(s["limit_violations"] == 0 for s in check["stages"])
+
+
+def test_the_limit_binds_continuous_joint_1_goes_beyond() -> None:
+    """With joint 1 continuous the same task is planned with angles outside [-2, 2], so
+    the narrow test above is not passing vacuously; unwrapped angles may leave [-pi, pi]."""
+    run, plan = _plan(FREE)
+    assert plan.complete
+    lower, upper = run.robot.joint_limits
+    assert continuous_joints(lower, upper).all()
+    q1 = np.concatenate([st.joint_path[:, 0] for st in plan.stages])
+    assert np.abs(q1).max() > 2.0
+    steps = np.concatenate(
+        [np.abs(np.diff(st.joint_path, axis=0)).max(axis=1) for st in plan.stages]
+    )
+    assert steps.max() < math.pi  # unwrapped: no jump of a full turn inside a stage
+
+
+def _joint_types(urdf_xml: str) -> dict[str, tuple[str, Any]]:
+    out = {}
+    for joint in ET.fromstring(urdf_xml).iter("joint"):
+        limit = joint.find("limit")
+        bounds = None
+        if limit is not None and "lower" in limit.attrib:
+            bounds = (float(limit.attrib["lower"]), float(limit.attrib["upper"]))
+        out[joint.attrib["name"]] = (joint.attrib["type"], bounds)
+    return out
+
+
+def test_urdf_export_agrees_with_the_planner(narrow: tuple[Run, Plan]) -> None:
+    run, _ = narrow
+    types = _joint_types(run.robot.urdf().urdf_xml)
+    assert types["joint1"] == ("revolute", (-2.0, 2.0))
+    assert types["joint2"] == types["joint3"] == ("continuous", None)
+    free = Run.build(parse_scenario(_scenario(*FREE), "<joint limits>", Path(".")))
+    assert {k: v[0] for k, v in _joint_types(free.robot.urdf().urdf_xml).items()} == {
+        "joint1": "continuous",
+        "joint2": "continuous",
+        "joint3": "continuous",
+        "tool_joint": "fixed",
+    }
+
+
+def test_pinocchio_reads_the_export_with_the_same_continuous_joints(
+    narrow: tuple[Run, Plan], tmp_path: Path
+) -> None:
+    pytest.importorskip("pinocchio")
+    from baseloc_core.registry import load_plugin
+
+    analytic = narrow[0].robot
+    desc = analytic.urdf()
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(desc.urdf_xml)
+    numerical = load_plugin(
+        "baseloc.kinematic_models",
+        "pinocchio",
+        {"urdf": str(urdf), "tool_frame": desc.tool_frame, "task": "position"},
+    )
+    lower, upper = numerical.joint_limits
+    np.testing.assert_array_equal(
+        continuous_joints(lower, upper), continuous_joints(*analytic.joint_limits)
+    )
+    assert (lower[0], upper[0]) == (-2.0, 2.0)
+    q = np.array([[1.9, 2.5, -3.0], [-1.5, -3.1, 3.1]])
+    np.testing.assert_allclose(numerical.forward(q), analytic.forward(q), atol=1e-12)
