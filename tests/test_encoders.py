@@ -195,7 +195,9 @@ def check_cells(cells: TaskCells, path: TaskPath, h: float) -> None:
     # consecutive cells share a face
     assert np.all(np.abs(np.diff(ijk, axis=0)).sum(axis=1) == 1)
     # representative points: on the path at t_ref, inside their (closed) cells
-    assert np.allclose(cells.t_ref, 0.5 * (cells.t_lo + cells.t_hi))
+    # (the middle of the cell's stretch; the path's own ends for the first and last cell)
+    assert np.allclose(cells.t_ref[1:-1], 0.5 * (cells.t_lo + cells.t_hi)[1:-1])
+    assert cells.t_ref[0] == 0.0 and cells.t_ref[-1] == cells.path_length
     assert np.allclose(cells.points, path.point_at(cells.t_ref), rtol=0, atol=1e-12)
     lo, hi = ijk * h, (ijk + 1) * h
     assert np.all(cells.points >= lo - 1e-9 * h) and np.all(cells.points <= hi + 1e-9 * h)

@@ -24,6 +24,7 @@ from baseloc_core.environment import (
     Footprint,
     SphereObstacle,
 )
+from baseloc_core.motion import MotionSettings
 from baseloc_core.scenario import Run, load_builtin
 from baseloc_core.types import BasePose, IKTargets, Plan, invert_transform
 
@@ -149,6 +150,21 @@ def test_collision_free_with_coal_directly(paper: tuple[Run, Plan]) -> None:
     for st in plan.stages:
         assert run.collision.footprint_free(st.base)
         for q in st.joint_path:
+            assert not _arm_collides(run, q, st.base), (st.index, q)
+
+
+def test_motion_between_cells_checked_with_coal_directly(paper: tuple[Run, Plan]) -> None:
+    """The dense motion of every stage (the motion check's samples) follows the path at its
+    arc lengths, covers the whole stage interval, moves in small steps and is free when
+    its capsules are checked with Coal directly, between the cell points too."""
+    run, plan = paper
+    for st in plan.stages:
+        assert st.motion_t is not None and st.motion_q is not None
+        assert st.motion_t[0] == st.t_start and st.motion_t[-1] == st.t_end
+        targets = _targets(run, st.base, run.path.point_at(st.motion_t))
+        assert np.abs(run.robot.forward(st.motion_q)[:, :3, 3] - targets).max() <= 1e-6
+        assert np.abs(np.diff(st.motion_q, axis=0)).max() <= MotionSettings().jump_rad
+        for q in st.motion_q:
             assert not _arm_collides(run, q, st.base), (st.index, q)
 
 

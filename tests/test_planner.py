@@ -103,8 +103,11 @@ def test_stretch_out_of_reach_is_reported() -> None:
     assert NodeStatus.OUT_OF_REACH in reasons
     top = max(plan.gaps, key=lambda g: g.t_end)
     assert top.t_end == pytest.approx(plan.path_length)
-    # the reachable part is covered: the arm base is at 1.2 m and reaches ~4.66 m
-    assert plan.covered_length >= 4.0 + 3.5
+    # the reachable part is covered: the arm base is at 1.2 m and reaches ~4.66 m, less
+    # what the base's offset from the vertical costs (the motion check finds the exact end)
+    assert plan.covered_length >= 4.0 + 3.4
+    top_stage = max(plan.stages, key=lambda s: s.t_end)
+    assert top_stage.motion_t is not None and top_stage.motion_t[-1] == top_stage.t_end
 
 
 def test_incomplete_run_exits_3_and_writes_the_plan(tmp_path: Path) -> None:

@@ -88,6 +88,7 @@ def _load(file: str | None):  # type: ignore[no-untyped-def]
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from baseloc_core.motion import MotionSettings
     from baseloc_core.results import (
         SUMMARY_HEADER,
         plan_to_dict,
@@ -112,11 +113,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     plan = run.plan(progress)
     plan.statistics.setdefault("wall_time_s", {})["setup"] = setup_s
     t0 = time.perf_counter()
+    cap = scenario.capability
     verification = verify_plan(
-        plan, run.robot, run.collision, run.cells, scenario.capability.continuity_gain_rad_per_m
+        plan,
+        run.robot,
+        run.collision,
+        run.cells,
+        cap.continuity_gain_rad_per_m,
+        path=run.path,
+        motion_jump_rad=MotionSettings(max_step_rad=cap.motion_step_rad).jump_rad,
     )
     plan.statistics["wall_time_s"]["verification"] = time.perf_counter() - t0
-    document = plan_to_dict(plan, scenario.name, scenario.model_dump(mode="json"))
+    document = plan_to_dict(plan, scenario.name, scenario.model_dump(mode="json"), run.cells)
     document["verification"] = verification
     figures: list[str] = []
     if scenario.output.figures and not args.no_figures:

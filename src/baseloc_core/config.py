@@ -106,6 +106,19 @@ class CapabilitySection(_Section):
         description="Refuse joins across a change of the Jacobian determinant's sign (a "
         "singularity lies between), when the model reports it.",
     )
+    motion_check: bool = Field(
+        True,
+        description="After planning, re-track every stage densely between its cell points "
+        "(IK and collision checks at sub-steps) and cut its interval to what passes; what "
+        "no stage covers any more becomes a gap. The planner itself, like the paper, checks "
+        "one point per cell.",
+    )
+    motion_step_rad: float = Field(
+        0.05,
+        gt=0,
+        le=0.5,
+        description="Largest joint motion between two samples of the motion check, radians.",
+    )
 
 
 class PlannerSection(_Section):

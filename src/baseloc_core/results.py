@@ -8,13 +8,20 @@ Schema ``baseloc.plan/1`` (lengths in metres, angles in radians, volumes in m^3)
       "path_length_m": float, "covered_length_m": float, "planner": "dp" | "greedy",
       "stages": [{"index", "base": {"x", "y", "yaw"}, "t_start_m", "t_end_m",
                   "volume_m3", "cells": [int], "branch": [int],
-                  "joint_path_rad": [[float] * dof]}],
+                  "joint_path_rad": [[float] * dof],      # one row per cell
+                  "cell_t_m": [float], "cell_target_m": [[x, y, z]],   # of those rows
+                  "motion": {"t_m": [float], "q_rad": [[float] * dof]} | null}],
       "gaps": [{"t_start_m", "t_end_m", "reason", "detail"}],
       "dp_table": [{"stage", "state_m", "segment_start_m", "decision": {...},
                     "value", "stage_return", "output_state_m", "start_included",
                     "back_pointer", "n_evals"}],
-      "statistics": {...}, "config": {resolved scenario}, "versions": {package: version}
+      "statistics": {...}, "config": {resolved scenario}, "versions": {package: version},
+      "verification": {"ok": bool, "stages": [...]}      # see baseloc_core.verify
     }
+
+``joint_path_rad`` holds the arm's joint vector at each cell's representative point
+(``cell_t_m`` along the path, world-frame point ``cell_target_m``); ``motion`` is the dense
+re-tracking of the motion check, from ``t_start_m`` to ``t_end_m``, fine enough to execute.
 
 Files are written to a temporary name and renamed, so an interrupted run never leaves a
 half-written plan behind.
@@ -29,7 +36,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
-from baseloc_core.types import BasePose, Plan
+from baseloc_core.types import BasePose, Plan, Stage, TaskCells
 
 SCHEMA = "baseloc.plan/1"
 
@@ -49,8 +56,17 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def plan_to_dict(plan: Plan, scenario_name: str, config: dict[str, Any]) -> dict[str, Any]:
-    """The JSON document of a plan (see the module docstring)."""
+def _motion(s: Stage) -> dict[str, Any] | None:
+    if s.motion_t is None or s.motion_q is None:
+        return None
+    return {"t_m": s.motion_t.tolist(), "q_rad": s.motion_q.tolist()}
+
+
+def plan_to_dict(
+    plan: Plan, scenario_name: str, config: dict[str, Any], cells: TaskCells | None = None
+) -> dict[str, Any]:
+    """The JSON document of a plan (see the module docstring); ``cells`` adds each joint
+    path row's arc length and target point."""
     return {
         "schema": SCHEMA,
         "scenario": scenario_name,
@@ -69,6 +85,15 @@ def plan_to_dict(plan: Plan, scenario_name: str, config: dict[str, Any]) -> dict
                 "cells": s.cells.tolist(),
                 "branch": s.branch.tolist(),
                 "joint_path_rad": s.joint_path.tolist(),
+                **(
+                    {
+                        "cell_t_m": cells.t_ref[s.cells].tolist(),
+                        "cell_target_m": cells.points[s.cells].tolist(),
+                    }
+                    if cells is not None
+                    else {}
+                ),
+                "motion": _motion(s),
             }
             for s in plan.stages
         ],

@@ -8,6 +8,7 @@ run from the scenario (``run_stage_jobs_remote``) and keep it for later jobs.
 from __future__ import annotations
 
 import hashlib
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -25,6 +26,7 @@ from baseloc_core.interfaces import (
     SpaceEncoder,
     StageOptimizer,
 )
+from baseloc_core.motion import MotionChecker, MotionSettings
 from baseloc_core.planning.dp import DPSettings, plan_dp
 from baseloc_core.planning.greedy import plan_greedy
 from baseloc_core.planning.stage import SearchSettings, StageJob, StageOutcome, StageSolver
@@ -204,6 +206,20 @@ class Run:
                 plan = plan_dp(self.solver, settings, run_jobs, progress)
         plan.statistics["cells"] = len(self.cells)
         plan.statistics["evaluator_calls"] = self.evaluator.n_evaluations
+        cap = self.scenario.capability
+        if cap.motion_check and plan.stages:
+            if progress is not None:
+                progress("motion check: re-tracking every stage between its cell points")
+            t0 = time.perf_counter()
+            checker = MotionChecker(
+                self.robot,
+                self.collision,
+                self.path,
+                self.cells,
+                MotionSettings(max_step_rad=cap.motion_step_rad),
+            )
+            plan = checker.check_plan(plan)
+            plan.statistics.setdefault("wall_time_s", {})["motion_check"] = time.perf_counter() - t0
         return plan
 
 

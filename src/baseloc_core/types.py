@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -130,6 +130,26 @@ class IKTargets:
 
     def __len__(self) -> int:
         return int(self.points.shape[0])
+
+    @classmethod
+    def of(cls, targets: IKTargets | ArrayLike) -> IKTargets:
+        """``targets`` itself, or position targets made of a plain ``(n, 3)`` array of tool
+        points (metres, arm base frame).
+
+        Raises
+        ------
+        ValueError
+            When the array is not of shape ``(n, 3)``.
+        """
+        if isinstance(targets, IKTargets):
+            return targets
+        points = np.asarray(targets, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ValueError(
+                f"IK targets must be an IKTargets or an (n, 3) array of tool points, not an "
+                f"array of shape {points.shape}; write one point as [[x, y, z]]"
+            )
+        return cls(points)
 
 
 @dataclass(frozen=True)
@@ -533,6 +553,11 @@ class Stage:
         unwrapped so that consecutive rows are close.
     volume:
         Covered task volume of the stage, m^3.
+    motion_t, motion_q:
+        The dense re-tracking of the stage by the motion check (``baseloc_core.motion``):
+        ``(m,)`` arc lengths (metres, from ``t_start`` to ``t_end``) and ``(m, dof)`` joint
+        vectors (radians) close enough for the arm to move between them; ``None`` when the
+        plan was not checked.
     """
 
     index: int
@@ -543,6 +568,8 @@ class Stage:
     branch: IntArray
     joint_path: FloatArray
     volume: float
+    motion_t: FloatArray | None = None
+    motion_q: FloatArray | None = None
 
 
 @dataclass(frozen=True)

@@ -2,8 +2,10 @@
 
 Every stage's joint path must reproduce its path points by forward kinematics, be free of
 collisions, stay within the joint limits and move by no more than the continuity bound
-between consecutive cells. The result goes into ``plan.json`` so that a plan never claims
-coverage that was not checked.
+between consecutive cells. When the plan went through the motion check, its dense samples
+must also reproduce the path at their arc lengths, be collision-free and move by no more
+than the jump bound between samples. The result goes into ``plan.json`` so that a plan
+never claims coverage that was not checked.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import numpy as np
 
 from baseloc_core.capability import joint_step, wraps_full_turn
 from baseloc_core.interfaces import CollisionBackend, KinematicModel
-from baseloc_core.types import Plan, TaskCells, invert_transform
+from baseloc_core.types import Plan, TaskCells, TaskPath, invert_transform
 
 
 def verify_plan(
@@ -24,6 +26,8 @@ def verify_plan(
     cells: TaskCells,
     gain_rad_per_m: float,
     tolerance_m: float = 1e-6,
+    path: TaskPath | None = None,
+    motion_jump_rad: float | None = None,
 ) -> dict[str, Any]:
     """Per-stage checks of a plan, and whether they all pass.
 
@@ -31,7 +35,10 @@ def verify_plan(
     -------
     dict
         ``{"ok": bool, "stages": [{"index", "max_position_error_m", "collisions",
-        "limit_violations", "max_joint_step_rad", "step_bound_rad", "ok"}]}``.
+        "limit_violations", "max_joint_step_rad", "step_bound_rad", "ok"}]}``; with
+        ``path`` and ``motion_jump_rad``, stages carrying motion samples also report
+        ``"motion": {"samples", "max_position_error_m", "collisions", "limit_violations",
+        "max_step_rad", "step_bound_rad", "covers_interval"}``.
     """
     lower, upper = robot.joint_limits
     wraps = wraps_full_turn(lower, upper)
@@ -56,15 +63,46 @@ def verify_plan(
         ok = bool(
             err.max() <= tolerance_m and hits == 0 and violations == 0 and max_step <= bound + 1e-12
         )
-        out.append(
-            {
-                "index": st.index,
-                "max_position_error_m": float(err.max()),
-                "collisions": hits,
-                "limit_violations": violations,
-                "max_joint_step_rad": max_step,
-                "step_bound_rad": bound,
-                "ok": ok,
+        row: dict[str, Any] = {
+            "index": st.index,
+            "max_position_error_m": float(err.max()),
+            "collisions": hits,
+            "limit_violations": violations,
+            "max_joint_step_rad": max_step,
+            "step_bound_rad": bound,
+        }
+        if st.motion_t is not None and st.motion_q is not None and path is not None:
+            mq, mt = st.motion_q, st.motion_t
+            inv = invert_transform(world_T_arm)
+            m_targets = path.point_at(mt) @ inv[:3, :3].T + inv[:3, 3]
+            m_err = np.linalg.norm(robot.forward(mq)[:, :3, 3] - m_targets, axis=1)
+            m_steps = np.abs(np.diff(mq, axis=0)).max(axis=1) if len(mq) > 1 else np.zeros(0)
+            m_limits = int(
+                np.count_nonzero(
+                    (mq[:, limited] < lower[limited] - tol)
+                    | (mq[:, limited] > upper[limited] + tol)
+                )
+            )
+            m_bound = float(motion_jump_rad) if motion_jump_rad is not None else np.inf
+            motion = {
+                "samples": len(mt),
+                "max_position_error_m": float(m_err.max()),
+                "collisions": int(np.count_nonzero(collision.in_collision(mq, st.base))),
+                "limit_violations": m_limits,
+                "max_step_rad": float(m_steps.max()) if m_steps.size else 0.0,
+                "step_bound_rad": m_bound,
+                "covers_interval": bool(
+                    abs(mt[0] - st.t_start) <= 1e-9 and abs(mt[-1] - st.t_end) <= 1e-9
+                ),
             }
-        )
+            row["motion"] = motion
+            ok = ok and bool(
+                motion["max_position_error_m"] <= tolerance_m
+                and motion["collisions"] == 0
+                and m_limits == 0
+                and motion["max_step_rad"] <= m_bound + 1e-12
+                and motion["covers_interval"]
+            )
+        row["ok"] = ok
+        out.append(row)
     return {"ok": all(s["ok"] for s in out), "stages": out}

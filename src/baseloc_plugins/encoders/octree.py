@@ -216,7 +216,11 @@ class OctreeEncoder(SpaceEncoder):
         origin = cells.min(axis=0)
         codes = morton.encode(cells - origin)
         _check_single_visits(cells, codes, t_lo, t_hi, path, h)
+        # Each cell is represented by the path point in the middle of its stretch, except
+        # the first and last cells: the path's own ends, so that a plan that covers every
+        # cell reaches both ends exactly (the motion check verifies the rest).
         t_ref = 0.5 * (t_lo + t_hi)
+        t_ref[0], t_ref[-1] = 0.0, float(arc[-1])
         n = len(codes)
         return TaskCells(
             codes=codes,
