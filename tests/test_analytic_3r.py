@@ -118,6 +118,20 @@ def test_wenger_ik_examples(example: dict[str, Any]) -> None:
         np.testing.assert_allclose(ours, scale * ref, atol=1e-9 * np.abs(ours).max())
 
 
+def test_plain_array_of_points() -> None:
+    """``solve_ik(points)`` with an ``(n, 3)`` array, as the issue writes it."""
+    m = model()
+    points = np.array([example["p"] for example in EXAMPLES], dtype=float)
+    plain, wrapped_ = m.solve_ik(points), m.solve_ik(IKTargets(points))
+    np.testing.assert_array_equal(plain.valid, wrapped_.valid)
+    np.testing.assert_array_equal(plain.q, wrapped_.q)
+    for i, example in enumerate(EXAMPLES):
+        expected = np.array(example["solutions"]).reshape(-1, 3)
+        assert same_sets(plain.q[i][plain.valid[i]], expected, 1e-8)
+    with pytest.raises(ValueError, match=r"\(n, 3\) array of tool points, not .* \(3,\)"):
+        m.solve_ik(points[0])
+
+
 def test_wenger_solution_count_grid() -> None:
     grid = WENGER["solution_count_grid"]
     x, z = np.meshgrid(grid["x"], grid["z"], indexing="ij")

@@ -544,6 +544,22 @@ def test_unknown_tool_frame_suggests() -> None:
 def test_pose_mode_needs_orientations() -> None:
     with pytest.raises(ConfigError, match="'pose' mode but the targets have no tool orientation"):
         model("ur5").solve_ik(IKTargets(np.zeros((1, 3))))
+    with pytest.raises(ConfigError, match="'pose' mode but the targets have no tool orientation"):
+        model("ur5").solve_ik(np.zeros((1, 3)))
+
+
+def test_plain_array_of_points_is_position_targets() -> None:
+    m = model("ur5", "position")
+    points = targets_of(m, random_q(m, 4, 21)).points
+    plain, wrapped_ = m.solve_ik(points), m.solve_ik(IKTargets(points))
+    np.testing.assert_array_equal(plain.valid, wrapped_.valid)
+    np.testing.assert_array_equal(plain.q, wrapped_.q)
+    assert plain.counts.min() >= 1
+    reached = m.forward(plain.q[plain.valid])[:, :3, 3]
+    expected = np.repeat(points, plain.counts, axis=0)
+    np.testing.assert_allclose(reached, expected, atol=1e-6)
+    with pytest.raises(ValueError, match=r"an \(n, 3\) array of tool points"):
+        m.solve_ik(points[0])
 
 
 # ----------------------------------------------------------------- reach, speed

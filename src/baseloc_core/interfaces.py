@@ -188,7 +188,9 @@ class KinematicModel(Plugin):
         return "position"
 
     @abc.abstractmethod
-    def solve_ik(self, targets: IKTargets, seeds: FloatArray | None = None) -> IKSolutions:
+    def solve_ik(
+        self, targets: IKTargets | FloatArray, seeds: FloatArray | None = None
+    ) -> IKSolutions:
         """Every inverse-kinematics solution of every target.
 
         Parameters
@@ -196,7 +198,9 @@ class KinematicModel(Plugin):
         targets:
             ``n`` targets in the arm base frame. ``targets.rotations`` is given when
             ``task_mode == "pose"``. When ``targets.path_ordered`` is True consecutive
-            targets are neighbours on a continuous path.
+            targets are neighbours on a continuous path. A plain ``(n, 3)`` array is ``n``
+            position targets (tool points, metres); implementations accept both through
+            ``IKTargets.of(targets)``.
         seeds:
             Optional ``(n, s, dof)`` joint vectors near which solutions are expected (for
             instance the solutions found at a nearby base pose); NaN rows are ignored.

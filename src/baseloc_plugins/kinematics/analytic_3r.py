@@ -988,13 +988,16 @@ class Analytic3R(KinematicModel):
         ok = ((rep >= lower - _LIMIT_TOL_RAD) & (rep <= upper + _LIMIT_TOL_RAD)).all(axis=0)
         return np.clip(rep, lower, upper), ok
 
-    def solve_ik(self, targets: IKTargets, seeds: FloatArray | None = None) -> IKSolutions:
+    def solve_ik(
+        self, targets: IKTargets | FloatArray, seeds: FloatArray | None = None
+    ) -> IKSolutions:
         """Every IK solution of every target, in closed form (seeds are ignored).
 
         Parameters
         ----------
         targets:
-            ``(n, 3)`` tool points in frame A, metres (rotations are ignored).
+            ``(n, 3)`` tool points in frame A, metres, as ``IKTargets`` or a plain array
+            (rotations are ignored).
         seeds:
             Ignored (``accepts_seeds`` is False).
 
@@ -1010,7 +1013,7 @@ class Analytic3R(KinematicModel):
             their residual then passes.
         """
         self._ready()
-        points = np.asarray(targets.points, dtype=np.float64).reshape(-1, 3)
+        points = np.asarray(IKTargets.of(targets).points, dtype=np.float64).reshape(-1, 3)
         x, y, z, r = self._target_coordinates(points)
         theta, residual = self._candidates(x, y, z, r)
         tol = max(1e-9, 1e-13 * self._reach)

@@ -303,14 +303,18 @@ class PinocchioModel(KinematicModel):
             )
         return np.asarray(np.sign(np.linalg.det(self.jacobian(q))), dtype=np.int8)
 
-    def solve_ik(self, targets: IKTargets, seeds: FloatArray | None = None) -> IKSolutions:
+    def solve_ik(
+        self, targets: IKTargets | FloatArray, seeds: FloatArray | None = None
+    ) -> IKSolutions:
         """Every solution (a sample of them for redundant arms) of targets in frame A.
 
         Parameters
         ----------
         targets:
             Tool points ``(n, 3)`` in metres (and orientations ``(n, 3, 3)`` in ``pose``
-            mode) in A. ``path_ordered`` targets are solved by continuation.
+            mode) in A. ``path_ordered`` targets are solved by continuation. A plain
+            ``(n, 3)`` array is position targets (a ``pose`` model then asks for
+            orientations).
         seeds:
             ``(n, s, dof)`` joint vectors in radians near expected solutions (NaN rows
             ignored); a solution found from seed column ``j < k`` keeps slot ``j``.
@@ -321,6 +325,7 @@ class PinocchioModel(KinematicModel):
             ``q`` ``(n, k, dof)`` (NaN where not valid) and ``valid`` ``(n, k)``.
         """
         chain = self._ready()
+        targets = IKTargets.of(targets)
         points = np.asarray(targets.points, dtype=float).reshape(-1, 3)
         rotations = None
         if self._p.task == "pose":
