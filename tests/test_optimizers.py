@@ -108,3 +108,18 @@ def test_grid_refines_only_with_whole_rounds() -> None:
     assert res.status == OptimizationStatus.BUDGET_EXHAUSTED
     second = seen[25:]
     assert second[:, 0].min() == pytest.approx(0.75) and second[:, 0].max() == 1.0
+
+
+def test_differential_evolution_starts_from_a_latin_hypercube() -> None:
+    """The first popsize x d evaluations are the initial population: apart from the start
+    point that replaces member 0, one member in each of the slices of every axis."""
+    popsize, dim = 8, 2
+    res, seen = _recorded("differential_evolution", {"popsize": popsize}, dim, 200)
+    members = popsize * dim
+    assert res.n_evals > members
+    np.testing.assert_array_equal(seen[0], [0.5, 0.5])  # the start point
+    population = seen[1:members]
+    for axis in range(dim):
+        slices = np.floor(population[:, axis] * members).astype(int)
+        assert len(set(slices.tolist())) == members - 1  # distinct slices of the 16
+        assert slices.min() >= 0 and slices.max() < members

@@ -15,12 +15,22 @@ from baseloc_plugins.optimizers._budget import BudgetedObjective, BudgetExhauste
 _INFEASIBLE = 1e30
 
 
+def _latin_hypercube(rng: np.random.Generator, count: int, dim: int) -> FloatArray:
+    """``(count, dim)`` points of [0, 1)^dim, one in each slice ``[k, k + 1) / count`` of
+    every axis: per axis a random permutation of the slices, a uniform offset inside."""
+    slices = np.stack([rng.permutation(count) for _ in range(dim)], axis=1)
+    return np.asarray((slices + rng.random((count, dim))) / count)
+
+
 class DifferentialEvolution(StageOptimizer):
     """scipy's differential evolution, seeded, without gradient polishing.
 
-    The population is initialised by Latin hypercube sampling and, when given, the start
-    points replace its first members. The budget caps evaluations exactly: the search
-    stops at the evaluation that would exceed it.
+    The population (``popsize`` x d members) is initialised by Latin hypercube sampling
+    (McKay, Beckman & Conover, Technometrics 21(2), 1979): on every axis the bounds are cut
+    into as many equal slices as there are members, and each slice holds exactly one member,
+    at a uniform random place inside it. The start points, when given, replace its first
+    members. The budget caps evaluations exactly: the search stops at the evaluation that
+    would exceed it.
     """
 
     name: ClassVar[str] = "differential_evolution"
@@ -53,7 +63,7 @@ class DifferentialEvolution(StageOptimizer):
         dim = f.lower.size
         rng = np.random.default_rng(seed)
         pop_n = p.popsize * dim
-        init = f.lower + rng.random((pop_n, dim)) * (f.upper - f.lower)
+        init = f.lower + _latin_hypercube(rng, pop_n, dim) * (f.upper - f.lower)
         for i, start in enumerate(list(x0)[:pop_n]):
             init[i] = f.clip(start)
         status = OptimizationStatus.CONVERGED
