@@ -559,8 +559,11 @@ def test_tags_and_properties() -> None:
     np.testing.assert_allclose(m.mount[:3, 3], [0.1, 0.2, 0.9])
     q = np.random.default_rng(15).uniform(-np.pi, np.pi, (2000, 3))
     assert np.linalg.norm(m.forward(q)[:, :3, 3], axis=1).max() <= m.reach_m
-    # a tight bound: the true maximum for this arm is 4.6623 m (dense grid), the segment
-    # sum d2 + r2 + d3 + d4 = 5.5 m is the loose one
+    # a tight bound: the true maximum for this arm is sqrt(49/4 + 3 sqrt(10)) = 4.6623 m,
+    # at q2 = 0, tan q3 = 1/3 (docs/paper_scenario.md); the segment sum d2 + r2 + d3 + d4
+    # = 5.5 m is the loose one
+    farthest = m.forward(np.array([[0.0, 0.0, math.atan(1.0 / 3.0)]]))[0, :3, 3]
+    assert np.linalg.norm(farthest) == pytest.approx(math.sqrt(12.25 + 3 * math.sqrt(10)))
     assert 4.6622 <= m.reach_m <= 4.6623 + 0.02
 
 

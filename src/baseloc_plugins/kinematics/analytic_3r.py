@@ -117,7 +117,8 @@ class DHTable:
 
 WENGER_ORTHOGONAL = DHTable(
     # Wenger's orthogonal cuspidal arm in modified DH: d2=1, d3=2, d4=1.5, r2=1, r3=0 m
-    # (span d2 + d3 + d4 = 4.5 m); see tests/data/wenger_3r.json.
+    # (span d2 + d3 + d4 = 4.5 m; reach sqrt(49/4 + 3 sqrt(10)) = 4.662 m from the origin of
+    # A, at q2 = 0, tan q3 = 1/3); see tests/data/wenger_3r.json.
     convention="modified",
     a=(0.0, 1.0, 2.0),
     alpha=(0.0, -_HALF_PI, _HALF_PI),
@@ -348,8 +349,9 @@ class Analytic3R(KinematicModel):
         preset: Literal["wenger_orthogonal"] | None = Field(
             None,
             description="Named arm whose DH values are filled in: 'wenger_orthogonal' is "
-            "Wenger's orthogonal cuspidal 3R arm (d2=1, d3=2, d4=1.5, r2=1, r3=0 m, span "
-            "4.5 m). Incompatible with the DH lists.",
+            "Wenger's orthogonal cuspidal 3R arm (d2=1, d3=2, d4=1.5, r2=1, r3=0 m; span "
+            "d2+d3+d4 = 4.5 m, reach 4.662 m from the shoulder). Incompatible with the DH "
+            "lists.",
         )
         convention: Literal["standard", "modified"] | None = Field(
             None,
