@@ -162,3 +162,86 @@ def test_segment_value_semantics() -> None:
     w = 0.5 * float(cells.volumes.min()) / cells.path_length
     tied = ev.segment_value(m, first, mid, penalty=10.0, reach_weight=w)
     assert 0 <= tied.objective - short.stage_return < float(cells.volumes.min())
+
+
+# ------------------------------------------------------------------ floor region and footprint
+
+L_SHAPE = FloorRegion(polygon=[(-3, -3), (3, -3), (3, 0), (0, 0), (0, 3), (-3, 3)])
+
+
+def test_footprint_corners_turn_with_the_yaw() -> None:
+    fp = Footprint(length_m=1.2, width_m=0.9)
+    np.testing.assert_allclose(
+        fp.corners(17.01, 30.0, 0.0),
+        [[17.61, 30.45], [16.41, 30.45], [16.41, 29.55], [17.61, 29.55]],
+    )
+    turned = fp.corners(1.0, 2.0, np.pi / 2)  # heading +y: the length runs along y
+    np.testing.assert_allclose(turned.min(axis=0), [0.55, 1.4], atol=1e-12)
+    np.testing.assert_allclose(turned.max(axis=0), [1.45, 2.6], atol=1e-12)
+
+
+def test_floor_region_encloses_the_whole_rectangle() -> None:
+    fp = Footprint(length_m=1.0, width_m=0.5)
+    # centre inside, one side out
+    assert L_SHAPE.contains(-2.8, -2.0) and not L_SHAPE.encloses(fp.corners(-2.8, -2.0, 0.0))
+    assert L_SHAPE.encloses(fp.corners(-2.4, -2.0, 0.0))
+    # fits across the narrow way only when turned
+    assert not L_SHAPE.encloses(fp.corners(-2.7, 0.0, 0.0))
+    assert L_SHAPE.encloses(fp.corners(-2.7, 0.0, np.pi / 2))
+    # an edge of the body crosses the notch, though all four corners are inside the L
+    strip = np.array([[2.5, -0.5], [-0.5, 2.5], [-0.6, 2.4], [2.4, -0.6]])
+    assert all(L_SHAPE.contains(x, y) for x, y in strip) and not L_SHAPE.encloses(strip)
+    # no edge crosses, but the notch reaches in through two corners on its edges (corners
+    # on the boundary count as inside for this orientation of the L)
+    notch_low_left = FloorRegion(polygon=[(-3, 0), (0, 0), (0, -3), (3, -3), (3, 3), (-3, 3)])
+    diamond = np.array([[0.0, 0.5], [-0.5, 0.0], [0.0, -0.5], [0.5, 0.0]])
+    assert all(notch_low_left.contains(x, y) for x, y in diamond)
+    assert not notch_low_left.encloses(diamond)
+    assert notch_low_left.encloses(diamond + np.array([0.5, 0.5]))
+
+
+def _near_the_edge_of(
+    region: FloorRegion, fp: Footprint
+) -> tuple[CapabilityEvaluator, ReferenceCapabilityEvaluator, np.random.Generator]:
+    robot, collision, cells, rng = _world(5, n_obstacles=0)
+    rule = ContinuityRule()
+    fast = CapabilityEvaluator(robot, collision, cells, rule, region, footprint=fp)
+    ref = ReferenceCapabilityEvaluator(robot, collision, cells, rule, region, footprint=fp)
+    return fast, ref, rng
+
+
+def test_fast_and_reference_agree_on_bases_near_the_floor_edge() -> None:
+    fp = Footprint(length_m=1.2, width_m=0.9)
+    fast, ref, rng = _near_the_edge_of(L_SHAPE, fp)
+    outcomes = set()
+    for _ in range(40):
+        base = BasePose(*rng.uniform([-3.2, -3.2, -np.pi], [0.5, 0.5, np.pi]))
+        a, b = fast.evaluate(base), ref.evaluate(base)
+        _assert_same(a, b)
+        blocked = bool(np.all(a.cell_status == NodeStatus.BASE_INFEASIBLE))
+        assert blocked == (not L_SHAPE.encloses(fp.corners(*base.as_tuple())))
+        outcomes.add((L_SHAPE.contains(base.x, base.y), blocked))
+    # bases inside and out, and some whose centre is inside but whose body is not
+    assert {(True, False), (True, True), (False, True)} <= outcomes
+
+
+def test_paper_base_whose_body_leaves_the_floor_is_infeasible() -> None:
+    """BasePose(17.01, 30): the centre lies in the paper's floor x >= 17 m, but the 1.2 m
+    long body reaches x = 16.41 m."""
+    from baseloc_core.scenario import Run, load_builtin
+
+    scenario = load_builtin()
+    run = Run.build(scenario)
+    floor, fp = scenario.environment.floor_region, scenario.robot.footprint
+    assert floor is not None and floor.contains(17.01, 30.0)
+    rule = ContinuityRule()
+    for ev in (
+        CapabilityEvaluator(run.robot, run.collision, run.cells, rule, floor, footprint=fp),
+        ReferenceCapabilityEvaluator(
+            run.robot, run.collision, run.cells, rule, floor, footprint=fp
+        ),
+    ):
+        assert not ev.base_feasible(BasePose(17.01, 30.0))
+        assert np.all(ev.evaluate(BasePose(17.01, 30.0)).cell_status == NodeStatus.BASE_INFEASIBLE)
+        assert ev.base_feasible(BasePose(17.61, 30.0))  # the body's back edge on x = 17.01
+        assert not ev.base_feasible(BasePose(17.61, 30.0, np.pi / 4))  # turned, a corner out

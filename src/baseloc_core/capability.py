@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baseloc_core.environment import FloorRegion
+from baseloc_core.environment import FloorRegion, Footprint
 from baseloc_core.interfaces import CollisionBackend, KinematicModel
 from baseloc_core.types import (
     BasePose,
@@ -130,12 +130,15 @@ class _EvaluatorBase:
         cells: TaskCells,
         rule: ContinuityRule,
         floor_region: FloorRegion | None = None,
+        *,
+        footprint: Footprint | None = None,
     ) -> None:
         self.robot = robot
         self.collision = collision
         self.cells = cells
         self.rule = rule
         self.floor_region = floor_region
+        self.footprint = footprint
         lower, upper = robot.joint_limits
         self.wraps = wraps_full_turn(lower, upper)
         self.mount = robot.mount
@@ -162,9 +165,18 @@ class _EvaluatorBase:
         self.n_evaluations = 0
 
     def base_feasible(self, base: BasePose) -> bool:
-        """The base stands inside the floor region and its body is clear of obstacles."""
-        if self.floor_region is not None and not self.floor_region.contains(base.x, base.y):
-            return False
+        """The base stands inside the floor region and its body is clear of obstacles.
+
+        With a ``footprint``, its whole rectangle (turned by the base yaw) must lie inside
+        the floor region; without one, the base is taken as a point at its centre.
+        """
+        if self.floor_region is not None:
+            if self.footprint is None:
+                inside = self.floor_region.contains(base.x, base.y)
+            else:
+                inside = self.floor_region.encloses(self.footprint.corners(*base.as_tuple()))
+            if not inside:
+                return False
         return bool(self.collision.footprint_free(base))
 
     def targets_in_arm_frame(
@@ -274,8 +286,10 @@ class CapabilityEvaluator(_EvaluatorBase):
         rule: ContinuityRule,
         floor_region: FloorRegion | None = None,
         cache_size: int = 256,
+        *,
+        footprint: Footprint | None = None,
     ) -> None:
-        super().__init__(robot, collision, cells, rule, floor_region)
+        super().__init__(robot, collision, cells, rule, floor_region, footprint=footprint)
         self._cache: OrderedDict[tuple[float, float, float, int, int], CapabilityMap] = (
             OrderedDict()
         )

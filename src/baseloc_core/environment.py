@@ -156,6 +156,37 @@ class FloorRegion(_Model):
                     inside = not inside
         return inside
 
+    def encloses(self, corners: FloatArray) -> bool:
+        """Whether the convex polygon with vertices ``corners`` ``(m, 2)`` (x, y in metres,
+        in order around it) lies inside the region.
+
+        The region may be concave, so its corners inside are not enough: no edge of the
+        region may cross an edge of the polygon, and no vertex of the region may lie inside
+        the polygon (a notch reaching in through a corner). Only proper crossings count;
+        a corner on the boundary is judged by ``contains``.
+        """
+        if not all(self.contains(float(x), float(y)) for x, y in corners):
+            return False
+        region = np.asarray(self.polygon, dtype=float)
+        a0, a1 = region, np.roll(region, -1, axis=0)  # region edges (r, 2)
+        b0, b1 = corners, np.roll(corners, -1, axis=0)  # polygon edges (m, 2)
+
+        def side(p: FloatArray, q: FloatArray, r: FloatArray) -> FloatArray:
+            """Sign of the turn p -> q -> r, broadcast."""
+            d1, d2 = q - p, r - p
+            return np.asarray(np.sign(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]))
+
+        ra0, ra1, rb0, rb1 = a0[:, None], a1[:, None], b0[None], b1[None]
+        crosses = (side(ra0, ra1, rb0) * side(ra0, ra1, rb1) < 0) & (
+            side(rb0, rb1, ra0) * side(rb0, rb1, ra1) < 0
+        )
+        if crosses.any():
+            return False
+        # a region vertex strictly inside the convex polygon: on the same side of every edge
+        turns = side(b0[None], b1[None], region[:, None])  # (r, m)
+        inside = np.all(turns > 0, axis=1) | np.all(turns < 0, axis=1)
+        return not bool(inside.any())
+
     def bounds(self) -> tuple[float, float, float, float]:
         """``(x_min, x_max, y_min, y_max)`` of the polygon, metres."""
         xs = [p[0] for p in self.polygon]
@@ -188,6 +219,14 @@ class Footprint(_Model):
     length_m: float = Field(0.8, gt=0, description="Extent along the base heading x, metres.")
     width_m: float = Field(0.6, gt=0, description="Extent across the heading (y), metres.")
     height_m: float = Field(0.5, gt=0, description="Height of the body above the floor, metres.")
+
+    def corners(self, x: float, y: float, yaw: float) -> FloatArray:
+        """``(4, 2)`` floor corners (x, y), metres, world frame, of the body of a base at
+        ``(x, y)`` heading ``yaw`` (radians), in order around the rectangle."""
+        hl, hw = self.length_m / 2, self.width_m / 2
+        local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])  # base frame M
+        c, s = np.cos(yaw), np.sin(yaw)
+        return np.asarray(local @ np.array([[c, s], [-s, c]]) + np.array([x, y]))
 
     def box_transform(self, world_T_base: FloatArray) -> FloatArray:
         """World <- footprint-box-centre transform for a base at ``world_T_base``."""
