@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -321,17 +320,17 @@ def test_degenerate_path_is_refused() -> None:
             TaskPath(points)
 
 
-def test_long_path_encodes_fast() -> None:
+def test_long_path_encodes() -> None:
+    """A 2 km path at 5 cm: tens of thousands of cells, contiguous and in t order (its
+    speed is measured by the benchmarks, not asserted here)."""
     s = np.linspace(0.0, 1.0, 4001)  # monotone in x, y and z: it never comes back
     pts = np.stack([1900.0 * s, 600.0 * s + 50.0 * s**2, 1.0 + 2.0 * s], axis=1)
     path = TaskPath(pts)
     assert path.length > 2000.0
-    encoder = octree(0.05)
-    start = time.perf_counter()
-    cells = encoder.encode(path)
-    elapsed = time.perf_counter() - start
+    cells = octree(0.05).encode(path)
     assert len(cells) > 40_000
-    assert elapsed < 1.0, f"{len(cells)} cells took {elapsed:.2f} s"
+    assert np.all(cells.t_lo[1:] == cells.t_hi[:-1])
+    assert cells.t_hi[-1] == pytest.approx(path.length)
 
 
 def test_params_and_tags() -> None:

@@ -384,6 +384,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.subparsers[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         code = int(args.func(args))
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # the reader went away (e.g. `baseloc export-urdf | head`): not an error of ours
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_OK
     except BaselocError as err:
         print(f"baseloc: error: {err}", file=sys.stderr)
         return err.exit_code
