@@ -28,7 +28,7 @@ lint: $(STAMP)  ## ruff and mypy on src/
 bench: $(STAMP)  ## the benchmark suite; writes benchmarks/results/*.json and results.md
 	$(BIN)/python benchmarks/run.py
 
-figures: $(STAMP)  ## re-draw the figures of README.md and docs/ from fresh runs
+figures: $(STAMP)  ## re-draw the figures of README.md and docs/ from fresh runs, and the ablation table
 	$(BIN)/baseloc run --quiet --out out/paper_1996
 	$(BIN)/baseloc run examples/paper_1996_free.yaml --quiet --out out/paper_1996_free
 	mkdir -p docs/figures
@@ -37,6 +37,7 @@ figures: $(STAMP)  ## re-draw the figures of README.md and docs/ from fresh runs
 	  cp out/$$s/coverage.png docs/figures/$${s}_coverage.png; \
 	done
 	cp out/paper_1996/joints.png docs/figures/paper_1996_joints.png
+	$(BIN)/python benchmarks/ablation.py > /dev/null  # the obstacle ablation table of docs/paper_scenario.md
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
