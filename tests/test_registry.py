@@ -71,7 +71,8 @@ def test_bad_params_are_config_errors() -> None:
     with pytest.raises(
         ConfigError,
         match=r"Invalid params for plugin 'nelder_mead' of group 'baseloc.stage_optimizers': "
-        r"params.n_starts: Input should be greater than or equal to 1 \(given: 0\).",
+        r"params.n_starts: Input should be greater than or equal to 1, given 0 "
+        r"\[this field: Simplex searches, from the best start points \(count\)\].",
     ):
         load_plugin("baseloc.stage_optimizers", "nelder_mead", {"n_starts": 0})
 
