@@ -132,9 +132,26 @@ class TestBrokenPlugins:
         )
         assert isinstance(info.value.__cause__, RuntimeError)
 
+    def test_tags_raise(self) -> None:
+        with pytest.raises(PluginValidationError) as info:
+            load_plugin(self.GROUP, "raising_tags")
+        assert str(info.value) == (
+            "Plugin 'raising_tags' of group 'baseloc.stage_optimizers' "
+            "(baseloc_testplugins.shapes:RaisingTags) does not implement its interface: "
+            "tags() raised RuntimeError: the flags are read from a licence server that is down"
+        )
+        assert isinstance(info.value.__cause__, RuntimeError)
+
     def test_describe_all_lists_broken_plugins(self) -> None:
         infos = {(i.group, i.name): i for i in describe_all()}
-        for name in ("broken_import", "missing_target", "misnamed", "not_a_plugin", "half_done"):
+        for name in (
+            "broken_import",
+            "missing_target",
+            "misnamed",
+            "not_a_plugin",
+            "half_done",
+            "raising_tags",
+        ):
             info = infos[(self.GROUP, name)]
             assert info.error is not None and info.distribution == "baseloc-testplugins"
         assert infos[(self.GROUP, "exploding_setup")].error is None  # fails only at setup
@@ -154,6 +171,8 @@ def test_cli_plugins_lists_broken(testplugins_dir: Path) -> None:
         assert group in out
     assert "broken_import            BROKEN" in out
     assert "No module named 'a_dependency_that_is_not_installed'" in out
+    assert "raising_tags             BROKEN" in out
+    assert "tags() raised RuntimeError: the flags are read from a licence server" in out
     assert "nelder_mead              ok" in out
     assert "failed to load; they cannot be used until fixed." in out
 

@@ -10,7 +10,7 @@ the group, the plugin and its ``module:attr`` target:
   raised; chained to the cause;
 * ``PluginValidationError`` -- the class breaks its interface (not a subclass of it,
   abstract methods left, no pydantic ``Params``, a ``name`` other than its entry point's,
-  wrong capability flags).
+  ``tags()`` raising or returning the wrong type).
 """
 
 from __future__ import annotations
@@ -46,13 +46,14 @@ from baseloc_core.validation import describe
 GROUPS: tuple[str, ...] = tuple(INTERFACES)
 """Every entry-point group baseloc owns."""
 
-_TAG_TYPES: dict[str, type] = {
+TAG_TYPES: dict[str, type] = {
     "baseloc.kinematic_models": KinematicTags,
     "baseloc.collision_backends": CollisionTags,
     "baseloc.space_encoders": EncoderTags,
     "baseloc.stage_optimizers": OptimizerTags,
     "baseloc.executors": ExecutorTags,
 }
+"""The type ``tags()`` returns, by group."""
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,10 @@ def entry_points(group: str) -> dict[str, importlib.metadata.EntryPoint]:
     return {ep.name: ep for ep in importlib.metadata.entry_points(group=group)}
 
 
+def _distribution(ep: importlib.metadata.EntryPoint) -> str:
+    return ep.dist.name if ep.dist is not None else "?"
+
+
 def available(group: str) -> list[str]:
     """Sorted names of the plugins registered in ``group``."""
     return sorted(entry_points(group))
@@ -98,13 +103,18 @@ def _raise_load_failure(manager: Any, ep: Any, err: BaseException) -> None:
     raise err
 
 
-def plugin_class(group: str, name: str) -> type[Plugin]:
-    """Import and validate the class registered as ``name`` in ``group``."""
+def _target(group: str, name: str) -> str:
+    """The ``module:attr`` registered as ``name``; raises when there is none."""
     eps = entry_points(group)
     if name not in eps:
         close = difflib.get_close_matches(name, list(eps), n=1)
         raise PluginNotFoundError(group, name, sorted(eps), close[0] if close else None)
-    target = eps[name].value
+    return eps[name].value
+
+
+def plugin_class(group: str, name: str) -> type[Plugin]:
+    """Import and validate the class registered as ``name`` in ``group``."""
+    target = _target(group, name)
     try:
         manager = DriverManager(
             namespace=group,
@@ -152,12 +162,32 @@ def validate_class(group: str, name: str, target: str, cls: object) -> None:
 
 def validate_instance(group: str, name: str, target: str, obj: Plugin) -> None:
     """Check the capability flags an instance declares."""
-    expected = _TAG_TYPES[group]
-    tags = obj.tags()  # type: ignore[attr-defined]
+    expected = TAG_TYPES[group]
+    try:
+        tags = obj.tags()  # type: ignore[attr-defined]
+    except Exception as err:
+        raise PluginValidationError(
+            group, name, target, f"tags() raised {type(err).__name__}: {err}"
+        ) from err
     if not isinstance(tags, expected):
         raise PluginValidationError(
             group, name, target, f"tags() returned {type(tags).__name__}, not {expected.__name__}"
         )
+
+
+def _construct(group: str, name: str, target: str, cls: type[Plugin], params: Any) -> Plugin:
+    """``cls(params)`` with its tags validated; errors name the plugin."""
+    try:
+        obj = cls(params)
+    except pydantic.ValidationError as err:
+        raise ConfigError(
+            f"Invalid params for plugin '{name}' of group '{group}': "
+            f"{describe(err, ('params',), cls.Params)}"
+        ) from err
+    except Exception as err:
+        raise PluginLoadError(group, name, target, err) from err
+    validate_instance(group, name, target, obj)
+    return obj
 
 
 def load_plugin(
@@ -183,17 +213,8 @@ def load_plugin(
         problem in them.
     """
     cls = plugin_class(group, name)
-    target = entry_points(group)[name].value
-    try:
-        obj = cls(params)
-    except pydantic.ValidationError as err:
-        raise ConfigError(
-            f"Invalid params for plugin '{name}' of group '{group}': "
-            f"{describe(err, ('params',), cls.Params)}"
-        ) from err
-    except Exception as err:
-        raise PluginLoadError(group, name, target, err) from err
-    validate_instance(group, name, target, obj)
+    target = _target(group, name)
+    obj = _construct(group, name, target, cls, params)
     try:
         obj.setup()
     except BaselocError:
@@ -203,20 +224,30 @@ def load_plugin(
     return obj
 
 
+def example_instance(group: str, name: str) -> Plugin:
+    """The plugin built from its ``example_params()``, tags validated, not set up.
+
+    Constructors only store params, so this is cheap; it is what ``describe_all`` and the
+    contract walk build. Raises like ``load_plugin``.
+    """
+    cls = plugin_class(group, name)
+    return _construct(group, name, _target(group, name), cls, cls.example_params())
+
+
 def describe_all() -> list[PluginInfo]:
     """Every registered plugin of every group with its load status (for ``baseloc plugins``).
 
-    Classes are imported and validated; nothing is constructed. A broken plugin is listed
-    with its error, never dropped.
+    Each class is imported, validated and built from its ``example_params()`` (its
+    constructor and ``tags()`` run, ``setup()`` does not). A broken plugin is listed with
+    its error, never dropped.
     """
     out: list[PluginInfo] = []
     for group in GROUPS:
         for name, ep in sorted(entry_points(group).items()):
-            dist = ep.dist.name if ep.dist is not None else "?"
             try:
-                plugin_class(group, name)
+                example_instance(group, name)
                 error = None
-            except PluginError as err:
+            except (PluginError, ConfigError) as err:
                 error = str(err)
-            out.append(PluginInfo(group, name, ep.value, dist, error))
+            out.append(PluginInfo(group, name, ep.value, _distribution(ep), error))
     return out

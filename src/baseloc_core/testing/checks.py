@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import re
 import time
+import typing
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from baseloc_core.environment import (
     Environment,
     Footprint,
     MeshObstacle,
+    Obstacle,
     PointCloudObstacle,
     SphereObstacle,
 )
@@ -39,6 +41,7 @@ from baseloc_core.types import (
     IKTargets,
     OptimizationResult,
     OptimizationStatus,
+    ShapeKind,
     TaskPath,
     rpy_matrix,
 )
@@ -97,6 +100,65 @@ def check_setup_idempotent(plugin: Plugin) -> None:
     obj = type(plugin)(plugin.params)
     obj.setup()
     obj.setup()
+
+
+def _obstacle_kinds() -> frozenset[str]:
+    """The ``kind`` of every obstacle model of the environment spec."""
+    union = typing.get_args(Obstacle)[0]
+    return frozenset(cls.model_fields["kind"].default for cls in typing.get_args(union))
+
+
+def _tag_type(plugin: Plugin) -> type[Any]:
+    from baseloc_core.registry import TAG_TYPES
+
+    return TAG_TYPES[plugin.group]
+
+
+def _declared_tags(plugin: Plugin) -> Any:
+    """The tags of a copy not set up (as the registry reads them); ``None`` when
+    ``tags()`` raises or returns the wrong type, which ``check_tags`` reports."""
+    obj: Any = type(plugin)(plugin.params)
+    try:
+        tags = obj.tags()
+    except Exception:
+        return None
+    return tags if isinstance(tags, _tag_type(plugin)) else None
+
+
+def check_tags(plugin: Plugin) -> None:
+    expected = _tag_type(plugin)
+    obj: Any = type(plugin)(plugin.params)
+    try:
+        tags: Any = obj.tags()
+    except Exception as err:
+        raise AssertionError(
+            f"tags() raised {type(err).__name__}: {err}; the checks chosen by its flags "
+            f"were not run"
+        ) from err
+    assert isinstance(tags, expected), (
+        f"tags() returned {type(tags).__name__}, not {expected.__name__}; the checks chosen "
+        f"by its flags were not run"
+    )
+    obj.setup()
+    assert obj.tags() == tags, "tags() changed in setup(); flags depend on the params only"
+    if isinstance(obj, KinematicModel):
+        assert obj.task_mode == "position" or tags.supports_orientation, (
+            "task_mode is 'pose' but supports_orientation is False"
+        )
+    elif isinstance(obj, CollisionBackend):
+        unknown = set(tags.obstacle_kinds) - _obstacle_kinds()
+        assert not unknown, f"obstacle_kinds names unknown kinds {sorted(unknown)}"
+        unknown = set(tags.link_shape_kinds) - {kind.value for kind in ShapeKind}
+        assert not unknown, f"link_shape_kinds names unknown kinds {sorted(unknown)}"
+    elif isinstance(obj, ExecutorFactory):
+        assert tags.separate_processes or not tags.multi_machine, (
+            "multi_machine needs separate_processes (a job on another machine runs in "
+            "another process)"
+        )
+        assert tags.parallel or not tags.separate_processes, (
+            "separate_processes needs parallel (jobs in other processes do not run in the "
+            "caller, one after the other)"
+        )
 
 
 # -------------------------------------------------------------------------- kinematics
@@ -444,12 +506,6 @@ def check_optimizer_infeasible(opt: StageOptimizer) -> None:
 # --------------------------------------------------------------------------- executors
 
 
-def check_executor_tags(factory: ExecutorFactory) -> None:
-    tags = fresh(factory).tags()
-    assert not (tags.multi_machine and not tags.separate_processes)
-    assert not (tags.separate_processes and not tags.parallel)
-
-
 def check_executor_runs_jobs(factory: ExecutorFactory) -> None:
     with fresh(factory).create() as pool:
         futures = [pool.submit(math.factorial, n) for n in range(6)]
@@ -471,15 +527,20 @@ def check_executor_propagates_errors(factory: ExecutorFactory) -> None:
 
 
 def checks_for(plugin: Plugin) -> list[tuple[str, CheckFn]]:
-    """The checks that apply to ``plugin``, by group and capability flags."""
+    """The checks that apply to ``plugin``, by group and capability flags.
+
+    When ``tags()`` raises or returns the wrong type, the ``tags`` check fails and the
+    checks its flags would choose are left out.
+    """
     out: list[tuple[str, CheckFn]] = [
         ("name", check_name),
         ("params_model", check_params_model),
         ("init_stores_params_only", check_init_stores_params_only),
         ("setup_idempotent", check_setup_idempotent),
+        ("tags", check_tags),
     ]
+    tags = _declared_tags(plugin)
     if isinstance(plugin, KinematicModel):
-        tags = fresh(plugin).tags()
         out += [
             ("kinematic_shapes", check_kinematic_shapes),
             ("ik_solutions_are_true", check_ik_solutions_are_true),
@@ -490,10 +551,11 @@ def checks_for(plugin: Plugin) -> list[tuple[str, CheckFn]]:
             ("ik_deterministic", check_ik_deterministic),
             ("link_geometry", check_link_geometry),
         ]
-        if tags.singularity_sign:
-            out.append(("singularity_sign", check_singularity_sign))
-        if tags.exports_urdf:
-            out.append(("urdf", check_urdf))
+        if tags is not None:
+            if tags.singularity_sign:
+                out.append(("singularity_sign", check_singularity_sign))
+            if tags.exports_urdf:
+                out.append(("urdf", check_urdf))
     elif isinstance(plugin, CollisionBackend):
         out += [
             ("collision_free_far_away", check_collision_free_far_away),
@@ -518,7 +580,6 @@ def checks_for(plugin: Plugin) -> list[tuple[str, CheckFn]]:
         ]
     elif isinstance(plugin, ExecutorFactory):
         out += [
-            ("executor_tags", check_executor_tags),
             ("executor_runs_jobs", check_executor_runs_jobs),
             ("executor_propagates_errors", check_executor_propagates_errors),
         ]

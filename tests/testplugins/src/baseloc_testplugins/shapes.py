@@ -2,7 +2,8 @@
 
 from typing import ClassVar
 
-from baseloc_core.interfaces import StageOptimizer
+from baseloc_core.interfaces import OptimizerTags, StageOptimizer
+from baseloc_plugins.optimizers.grid import GridSearch
 
 
 class Misnamed(StageOptimizer):
@@ -36,3 +37,12 @@ class ExplodingSetup(StageOptimizer):
 
     def maximize(self, objective, bounds, x0, budget, seed):  # type: ignore[no-untyped-def]
         raise NotImplementedError
+
+
+class RaisingTags(GridSearch):
+    """A working optimizer whose capability flags cannot be read."""
+
+    name: ClassVar[str] = "raising_tags"
+
+    def tags(self) -> OptimizerTags:
+        raise RuntimeError("the flags are read from a licence server that is down")
