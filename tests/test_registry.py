@@ -17,7 +17,14 @@ from baseloc_core.errors import (
     PluginValidationError,
 )
 from baseloc_core.interfaces import INTERFACES
-from baseloc_core.registry import GROUPS, available, describe_all, load_plugin
+from baseloc_core.registry import (
+    GROUPS,
+    DuplicatePluginError,
+    available,
+    describe_all,
+    load_plugin,
+    plugin_class,
+)
 
 SHIPPED = {
     "baseloc.kinematic_models": {"analytic_3r", "pinocchio"},
@@ -142,8 +149,29 @@ class TestBrokenPlugins:
         )
         assert isinstance(info.value.__cause__, RuntimeError)
 
+    DUPLICATE = (
+        "Plugin 'grid' of group 'baseloc.stage_optimizers' is registered 2 times: "
+        "baseloc_plugins.optimizers.grid:GridSearch from distribution 'baseloc'; "
+        "baseloc_testplugins.shapes:AnotherGrid from distribution 'baseloc-testplugins'. "
+        "A name must be unique within its group: uninstall all but one of these "
+        "distributions (pip uninstall <distribution>)."
+    )
+
+    def test_duplicate_name(self) -> None:
+        with pytest.raises(DuplicatePluginError) as info:
+            load_plugin(self.GROUP, "grid")
+        assert isinstance(info.value, PluginLoadError)
+        assert str(info.value) == self.DUPLICATE
+        assert info.value.registrations == [
+            ("baseloc_plugins.optimizers.grid:GridSearch", "baseloc"),
+            ("baseloc_testplugins.shapes:AnotherGrid", "baseloc-testplugins"),
+        ]
+        with pytest.raises(DuplicatePluginError):
+            plugin_class(self.GROUP, "grid")
+        assert available(self.GROUP).count("grid") == 1
+
     def test_describe_all_lists_broken_plugins(self) -> None:
-        infos = {(i.group, i.name): i for i in describe_all()}
+        infos = {(i.group, i.name, i.distribution): i for i in describe_all()}
         for name in (
             "broken_import",
             "missing_target",
@@ -152,10 +180,14 @@ class TestBrokenPlugins:
             "half_done",
             "raising_tags",
         ):
-            info = infos[(self.GROUP, name)]
-            assert info.error is not None and info.distribution == "baseloc-testplugins"
-        assert infos[(self.GROUP, "exploding_setup")].error is None  # fails only at setup
-        assert infos[(self.GROUP, "nelder_mead")].error is None
+            assert infos[(self.GROUP, name, "baseloc-testplugins")].error is not None
+        assert infos[(self.GROUP, "exploding_setup", "baseloc-testplugins")].error is None
+        assert infos[(self.GROUP, "nelder_mead", "baseloc")].error is None
+        ours = infos[(self.GROUP, "grid", "baseloc")]
+        theirs = infos[(self.GROUP, "grid", "baseloc-testplugins")]
+        assert ours.target == "baseloc_plugins.optimizers.grid:GridSearch"
+        assert theirs.target == "baseloc_testplugins.shapes:AnotherGrid"
+        assert ours.error == theirs.error == self.DUPLICATE
 
 
 def test_cli_plugins_lists_broken(testplugins_dir: Path) -> None:
@@ -173,6 +205,9 @@ def test_cli_plugins_lists_broken(testplugins_dir: Path) -> None:
     assert "No module named 'a_dependency_that_is_not_installed'" in out
     assert "raising_tags             BROKEN" in out
     assert "tags() raised RuntimeError: the flags are read from a licence server" in out
+    assert "grid                     BROKEN  baseloc_plugins.optimizers.grid:GridSearch" in out
+    assert "grid                     BROKEN  baseloc_testplugins.shapes:AnotherGrid" in out
+    assert out.count("Plugin 'grid' of group 'baseloc.stage_optimizers' is registered 2") == 2
     assert "nelder_mead              ok" in out
     assert "failed to load; they cannot be used until fixed." in out
 

@@ -7,7 +7,8 @@ the group, the plugin and its ``module:attr`` target:
 * ``PluginNotFoundError`` -- no such name; lists the installed names and suggests the
   closest one;
 * ``PluginLoadError`` -- importing the target, constructing or setting up the plugin
-  raised; chained to the cause;
+  raised; chained to the cause. ``DuplicatePluginError``, a kind of it, when two installed
+  distributions register the same name in one group;
 * ``PluginValidationError`` -- the class breaks its interface (not a subclass of it,
   abstract methods left, no pydantic ``Params``, a ``name`` other than its entry point's,
   ``tags()`` raising or returning the wrong type).
@@ -77,6 +78,23 @@ class PluginInfo:
     error: str | None
 
 
+class DuplicatePluginError(PluginLoadError):
+    """More than one installed distribution registers the same name in one group."""
+
+    def __init__(self, group: str, name: str, registrations: list[tuple[str, str]]):
+        """``registrations``: ``(module:attr, distribution)`` of every entry point."""
+        self.group, self.name, self.registrations = group, name, registrations
+        self.target = ", ".join(target for target, _ in registrations)
+        listing = "; ".join(f"{target} from distribution '{d}'" for target, d in registrations)
+        # PluginLoadError's message describes one target failing; this one names them all
+        PluginError.__init__(
+            self,
+            f"Plugin '{name}' of group '{group}' is registered {len(registrations)} times: "
+            f"{listing}. A name must be unique within its group: uninstall all but one of "
+            f"these distributions (pip uninstall <distribution>).",
+        )
+
+
 def _check_group(group: str) -> None:
     if group not in INTERFACES:
         close = difflib.get_close_matches(group, GROUPS, n=1)
@@ -84,10 +102,17 @@ def _check_group(group: str) -> None:
         raise PluginError(f"Unknown plugin group '{group}'.{hint} Groups: {', '.join(GROUPS)}.")
 
 
-def entry_points(group: str) -> dict[str, importlib.metadata.EntryPoint]:
-    """Registered entry points of ``group`` by name (nothing is imported)."""
+def entry_points(group: str) -> dict[str, list[importlib.metadata.EntryPoint]]:
+    """Registered entry points of ``group`` by name (nothing is imported).
+
+    A name maps to more than one entry point when several distributions register it;
+    loading it then raises ``DuplicatePluginError``.
+    """
     _check_group(group)
-    return {ep.name: ep for ep in importlib.metadata.entry_points(group=group)}
+    out: dict[str, list[importlib.metadata.EntryPoint]] = {}
+    for ep in importlib.metadata.entry_points(group=group):
+        out.setdefault(ep.name, []).append(ep)
+    return out
 
 
 def _distribution(ep: importlib.metadata.EntryPoint) -> str:
@@ -104,12 +129,17 @@ def _raise_load_failure(manager: Any, ep: Any, err: BaseException) -> None:
 
 
 def _target(group: str, name: str) -> str:
-    """The ``module:attr`` registered as ``name``; raises when there is none."""
+    """The ``module:attr`` registered as ``name``; raises unless there is exactly one."""
     eps = entry_points(group)
     if name not in eps:
         close = difflib.get_close_matches(name, list(eps), n=1)
         raise PluginNotFoundError(group, name, sorted(eps), close[0] if close else None)
-    return eps[name].value
+    if len(eps[name]) > 1:
+        by_distribution = sorted(eps[name], key=lambda ep: (_distribution(ep), ep.value))
+        raise DuplicatePluginError(
+            group, name, [(ep.value, _distribution(ep)) for ep in by_distribution]
+        )
+    return eps[name][0].value
 
 
 def plugin_class(group: str, name: str) -> type[Plugin]:
@@ -239,15 +269,15 @@ def describe_all() -> list[PluginInfo]:
 
     Each class is imported, validated and built from its ``example_params()`` (its
     constructor and ``tags()`` run, ``setup()`` does not). A broken plugin is listed with
-    its error, never dropped.
+    its error, never dropped; a name registered twice is listed once per registration.
     """
     out: list[PluginInfo] = []
     for group in GROUPS:
-        for name, ep in sorted(entry_points(group).items()):
+        for name, eps in sorted(entry_points(group).items()):
             try:
                 example_instance(group, name)
                 error = None
             except (PluginError, ConfigError) as err:
                 error = str(err)
-            out.append(PluginInfo(group, name, ep.value, _distribution(ep), error))
+            out += [PluginInfo(group, name, ep.value, _distribution(ep), error) for ep in eps]
     return out

@@ -46,3 +46,12 @@ class RaisingTags(GridSearch):
 
     def tags(self) -> OptimizerTags:
         raise RuntimeError("the flags are read from a licence server that is down")
+
+
+class AnotherGrid(StageOptimizer):
+    """A third-party optimizer that takes the name of a shipped one."""
+
+    name: ClassVar[str] = "grid"
+
+    def maximize(self, objective, bounds, x0, budget, seed):  # type: ignore[no-untyped-def]
+        raise NotImplementedError
