@@ -212,6 +212,39 @@ def test_cli_plugins_lists_broken(testplugins_dir: Path) -> None:
     assert "failed to load; they cannot be used until fixed." in out
 
 
+DASK_MISSING = (
+    "Plugin 'dask' of group 'baseloc.executors' "
+    "(baseloc_plugins.executors.dask:DaskExecutorFactory) failed to load: "
+    "ModuleNotFoundError: the dask executor needs the dask extra: pip install 'baseloc[dask]'"
+)
+
+
+def test_dask_without_distributed_is_broken(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if it were not installed
+    with pytest.raises(PluginLoadError) as info:
+        load_plugin("baseloc.executors", "dask")
+    assert str(info.value) == DASK_MISSING
+    assert isinstance(info.value.__cause__, ModuleNotFoundError)
+    infos = {(i.group, i.name): i for i in describe_all()}
+    assert infos[("baseloc.executors", "dask")].error == DASK_MISSING
+    assert infos[("baseloc.executors", "process")].error is None
+
+
+def test_cli_plugins_without_distributed() -> None:
+    code = (
+        "import sys\n"
+        "sys.modules['distributed'] = None\n"
+        "from baseloc_core.cli import main\n"
+        "raise SystemExit(main(['plugins']))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    assert "dask                     BROKEN" in out
+    assert DASK_MISSING in out
+    assert "process                  ok" in out
+
+
 def test_analytic_path_imports_no_pinocchio() -> None:
     """Planning the paper scenario (analytic_3r + primitives) never loads Pinocchio or Coal."""
     code = (

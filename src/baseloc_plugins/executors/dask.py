@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import concurrent.futures
+import importlib.util
 from collections.abc import Callable
 from typing import Any, ClassVar, ParamSpec, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from baseloc_core.errors import ConfigError
 from baseloc_core.interfaces import ExecutorFactory, ExecutorTags
 
 P = ParamSpec("P")
@@ -41,7 +41,8 @@ class DaskExecutorFactory(ExecutorFactory):
 
     With ``address`` the jobs go to that scheduler (a cluster of many machines); without
     it a ``distributed.LocalCluster`` of worker processes is started for the run and
-    closed afterwards.
+    closed afterwards. Without ``distributed`` installed the constructor raises, so that
+    the registry reports the plugin as broken before a run starts.
     """
 
     name: ClassVar[str] = "dask"
@@ -59,17 +60,21 @@ class DaskExecutorFactory(ExecutorFactory):
 
     params: Params
 
+    def __init__(self, params: BaseModel | dict[str, Any] | None = None) -> None:
+        # find_spec looks for the package without importing it (importing takes a second)
+        if importlib.util.find_spec("distributed") is None:
+            raise ModuleNotFoundError(
+                "the dask executor needs the dask extra: pip install 'baseloc[dask]'",
+                name="distributed",
+            )
+        super().__init__(params)
+
     def tags(self) -> ExecutorTags:
         return ExecutorTags(parallel=True, separate_processes=True, multi_machine=True)
 
     def create(self) -> concurrent.futures.Executor:
-        try:
-            from distributed import Client, LocalCluster
-        except ImportError as err:
-            raise ConfigError(
-                "The 'dask' executor needs dask.distributed: install it with "
-                "pip install 'baseloc[dask]', or choose executor 'serial' or 'process'."
-            ) from err
+        from distributed import Client, LocalCluster
+
         p = self.params
         if p.address is not None:
             return _ClusterExecutor(Client(p.address), None)  # type: ignore[no-untyped-call]
