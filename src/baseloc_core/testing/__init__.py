@@ -12,7 +12,8 @@ Test ids read ``<plugin>-<check>`` so ``pytest -k "my_model and roundtrip"`` sel
 Without pytest::
 
     from baseloc_core.testing import check_plugin
-    check_plugin(MyModel())          # raises ContractError listing every failed check
+    report = check_plugin(MyModel())  # raises ContractError listing every failed check
+    print(report)                     # passed, skipped (with reasons) and failed checks
 
 Which checks apply is read from the plugin's group and its ``tags()``. A plugin lists
 known failures in ``contract_xfail`` (``{check_name: reason}``); they are marked xfail
@@ -25,11 +26,11 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from baseloc_core.interfaces import Plugin
-from baseloc_core.testing.checks import ContractError, checks_for
+from baseloc_core.testing.checks import CheckReport, ContractError, checks_for
 
 Check = Callable[[Plugin], None]
 
-__all__ = ["ContractError", "check_plugin", "checks_for", "parametrize_with_checks"]
+__all__ = ["CheckReport", "ContractError", "check_plugin", "checks_for", "parametrize_with_checks"]
 
 
 def _named(fn: Callable[..., None], name: str) -> Check:
@@ -41,30 +42,41 @@ def _named(fn: Callable[..., None], name: str) -> Check:
     return run
 
 
-def check_plugin(plugin: Plugin) -> list[str]:
+def check_plugin(plugin: Plugin) -> CheckReport:
     """Run every applicable check on ``plugin``; raise ``ContractError`` if any fails.
+
+    Checks named in the plugin's ``contract_xfail`` are not run; the report lists them as
+    skipped, with their reasons.
 
     Returns
     -------
-    list[str]
-        Names of the checks that passed.
+    CheckReport
+        The passed and skipped checks (iterating over it gives the passed names).
+
+    Raises
+    ------
+    ContractError
+        When a check fails: its message lists every failed check (and the skipped ones),
+        its ``report`` holds the whole outcome.
     """
     xfail: dict[str, str] = getattr(plugin, "contract_xfail", {})
-    passed, failed = [], []
+    passed: list[str] = []
+    skipped: dict[str, str] = {}
+    failed: dict[str, str] = {}
     for name, fn in checks_for(plugin):
         if name in xfail:
+            skipped[name] = xfail[name]
             continue
         try:
             fn(plugin)
         except Exception as err:  # collect every failure, then report them together
-            failed.append(f"{name}: {type(err).__name__}: {err}")
+            failed[name] = f"{type(err).__name__}: {err}"
         else:
             passed.append(name)
+    report = CheckReport(plugin.name, tuple(passed), skipped, failed)
     if failed:
-        raise ContractError(
-            f"{plugin.name} fails {len(failed)} contract check(s):\n  " + "\n  ".join(failed)
-        )
-    return passed
+        raise ContractError(report)
+    return report
 
 
 def parametrize_with_checks(plugins: Iterable[Plugin]) -> Any:

@@ -6,13 +6,17 @@ class and params, and raises ``AssertionError`` (or any exception) on failure.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import os
 import re
+import tempfile
+import threading
 import time
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pydantic
@@ -38,19 +42,76 @@ from baseloc_core.interfaces import (
 from baseloc_core.types import (
     BasePose,
     FloatArray,
+    IKSolutions,
     IKTargets,
+    LinkShape,
     OptimizationResult,
     OptimizationStatus,
+    RobotGeometry,
     ShapeKind,
     TaskPath,
+    UrdfDescription,
     rpy_matrix,
 )
 
 CheckFn = Callable[[Any], None]
 
 
+@dataclasses.dataclass(frozen=True)
+class CheckReport:
+    """The outcome of ``check_plugin``: every applicable check, passed, skipped or failed.
+
+    Iterating over a report, or ``name in report``, reads the passed checks (the list
+    ``check_plugin`` returned before it returned reports).
+
+    Attributes
+    ----------
+    plugin:
+        The plugin's name.
+    passed:
+        Names of the checks that passed, in the order they ran.
+    skipped:
+        ``{check: reason}`` for the checks listed in the plugin's ``contract_xfail`` (not
+        run).
+    failed:
+        ``{check: "ErrorType: message"}`` for the checks that raised.
+    """
+
+    plugin: str
+    passed: tuple[str, ...]
+    skipped: Mapping[str, str]
+    failed: Mapping[str, str]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.passed
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.passed)
+
+    def __len__(self) -> int:
+        return len(self.passed)
+
+    def __str__(self) -> str:
+        lines = [
+            f"{self.plugin}: {len(self.passed)} passed, {len(self.skipped)} skipped, "
+            f"{len(self.failed)} failed"
+        ]
+        lines += [f"  FAILED {name}: {why}" for name, why in self.failed.items()]
+        lines += [f"  skipped {name}: {why}" for name, why in self.skipped.items()]
+        return "\n".join(lines)
+
+
 class ContractError(AssertionError):
-    """A plugin failed one or more contract checks."""
+    """A plugin failed one or more contract checks; ``report`` has every outcome."""
+
+    def __init__(self, report: CheckReport) -> None:
+        self.report = report
+        lines = [f"{name}: {why}" for name, why in report.failed.items()]
+        lines += [f"(skipped {name}: {why})" for name, why in report.skipped.items()]
+        super().__init__(
+            f"{report.plugin} fails {len(report.failed)} contract check(s):\n  "
+            + "\n  ".join(lines)
+        )
 
 
 def fresh(plugin: Plugin) -> Any:
@@ -285,6 +346,62 @@ def check_link_geometry(model: KinematicModel) -> None:
         assert 0 <= a < len(geo.shapes) and 0 <= b < len(geo.shapes) and a != b
 
 
+def check_ik_seeds_keep_slots(model: KinematicModel) -> None:
+    m = fresh(model)
+    targets = _targets_of(m, _random_q(m, 6, _rng()))
+    first = m.solve_ik(targets)
+    # where two solutions nearly meet (near a singularity) which branch is which is not
+    # defined: hold only the solutions well apart from the others of their target to it
+    q = np.where(first.valid[..., None], first.q, np.nan)
+    d = (q[:, :, None] - q[:, None, :] + math.pi) % (2 * math.pi) - math.pi
+    gap = np.abs(d).max(axis=3)
+    gap[:, np.arange(m.max_solutions), np.arange(m.max_solutions)] = np.inf
+    apart = first.valid & (np.nan_to_num(gap, nan=np.inf).min(axis=2) > 1e-2)
+    rows, cols = np.nonzero(apart)
+    assert rows.size, "no target reached by forward kinematics was solved"
+    again = m.solve_ik(targets, seeds=q)
+    lost = int(np.count_nonzero(~again.valid[rows, cols]))
+    assert lost == 0, f"{lost} of {rows.size} solutions given as seeds left their slot"
+    gap = _angle_gap(again.q[rows, cols], first.q[rows, cols])
+    assert gap <= 1e-6, f"a solution given as seed came back {gap:.3g} rad away in its slot"
+
+
+def _same_solutions(a: IKSolutions, b: IKSolutions) -> bool:
+    valid = np.array_equal(a.valid, b.valid)
+    return valid and np.array_equal(np.nan_to_num(a.q), np.nan_to_num(b.q))
+
+
+def check_ik_ignores_seeds(model: KinematicModel) -> None:
+    m = fresh(model)
+    rng = _rng()
+    targets = _targets_of(m, _random_q(m, 6, rng))
+    seeds = _random_q(m, 6 * m.max_solutions, rng).reshape(6, m.max_solutions, m.dof)
+    seeds[:, 0] = np.nan
+    assert _same_solutions(m.solve_ik(targets), m.solve_ik(targets, seeds)), (
+        "accepts_seeds is False but seeds changed the solutions"
+    )
+
+
+def check_ik_honours_orientation(model: KinematicModel) -> None:
+    m = fresh(model)
+    poses = m.forward(_random_q(m, 4, _rng()))
+    turned = poses[:, :3, :3] @ rpy_matrix((0.0, 0.0, math.pi / 2))  # about the tool z axis
+    targets = IKTargets(
+        np.concatenate([poses[:, :3, 3], poses[:, :3, 3]]),
+        np.concatenate([poses[:, :3, :3], turned]),
+    )
+    sols = m.solve_ik(targets)
+    assert sols.valid[:4].any(axis=1).all(), "a pose reached by forward kinematics got no solution"
+    tol = (1e-9 if m.tags().exact_ik else 1e-6) * max(1.0, m.reach_m)
+    assert targets.rotations is not None
+    for i, j in zip(*np.nonzero(sols.valid), strict=True):
+        pose = m.forward(sols.q[i, j][None])[0]
+        err = float(np.linalg.norm(pose[:3, 3] - targets.points[i]))
+        assert err <= tol, f"solution off by {err:.3g} m"
+        rerr = float(np.linalg.norm(pose[:3, :3] - targets.rotations[i]))
+        assert rerr <= 1e-6, f"orientation off by {rerr:.3g} (target {i} of {len(targets)})"
+
+
 def check_singularity_sign(model: KinematicModel) -> None:
     m = fresh(model)
     q = _random_q(m, 10, _rng())
@@ -314,6 +431,68 @@ def _probe_robot() -> KinematicModel:
         "baseloc.kinematic_models", "analytic_3r", {"preset": "wenger_orthogonal"}
     )
     return robot
+
+
+class _ProbeVariant(KinematicModel):
+    """The probe arm with other link shapes, or one that does not export URDF."""
+
+    name: ClassVar[str] = "probe_variant"
+
+    def __init__(
+        self,
+        arm: KinematicModel,
+        shapes: tuple[LinkShape, ...] | None = None,
+        exports_urdf: bool = True,
+    ) -> None:
+        super().__init__()
+        self._arm, self._shapes, self._exports_urdf = arm, shapes, exports_urdf
+
+    def tags(self) -> Any:
+        return dataclasses.replace(self._arm.tags(), exports_urdf=self._exports_urdf)
+
+    @property
+    def dof(self) -> int:
+        return self._arm.dof
+
+    @property
+    def joint_limits(self) -> tuple[FloatArray, FloatArray]:
+        return self._arm.joint_limits
+
+    @property
+    def max_solutions(self) -> int:
+        return self._arm.max_solutions
+
+    @property
+    def reach_m(self) -> float:
+        return self._arm.reach_m
+
+    @property
+    def extent_m(self) -> float | None:
+        return self._arm.extent_m
+
+    @property
+    def mount(self) -> FloatArray:
+        return self._arm.mount
+
+    def solve_ik(self, targets: Any, seeds: FloatArray | None = None) -> IKSolutions:
+        return self._arm.solve_ik(targets, seeds)  # whatever targets the probe arm takes
+
+    def forward(self, q: FloatArray) -> FloatArray:
+        return self._arm.forward(q)
+
+    def link_frames(self, q: FloatArray) -> FloatArray:
+        return self._arm.link_frames(q)
+
+    def geometry(self) -> RobotGeometry:
+        geometry = self._arm.geometry()
+        if self._shapes is None:
+            return geometry
+        return dataclasses.replace(geometry, shapes=self._shapes)
+
+    def urdf(self) -> UrdfDescription:
+        if not self._exports_urdf:
+            raise NotImplementedError("this probe arm does not export URDF")
+        return self._arm.urdf()
 
 
 _FAR = BoxObstacle(name="far", center=(200.0, 200.0, 1.0), size=(1.0, 1.0, 1.0))
@@ -348,10 +527,8 @@ def check_collision_detects_obstacle(backend: CollisionBackend) -> None:
     assert b.in_collision(q[None], base)[0], "a ball around the tool point was not detected"
 
 
-def check_collision_vectorised_matches_single(backend: CollisionBackend) -> None:
-    robot = _probe_robot()
-    rng = _rng()
-    q = _random_q(robot, 30, rng)
+def _box_scene(rng: np.random.Generator) -> Environment:
+    """Four tilted boxes about the arm and the floor: a mix of free and colliding."""
     boxes = [
         BoxObstacle(
             name=f"b{i}",
@@ -361,7 +538,14 @@ def check_collision_vectorised_matches_single(backend: CollisionBackend) -> None
         )
         for i in range(4)
     ]
-    b, _ = _prepared(backend, Environment(obstacles=boxes, floor_collision=True))
+    return Environment(obstacles=boxes, floor_collision=True)
+
+
+def check_collision_vectorised_matches_single(backend: CollisionBackend) -> None:
+    robot = _probe_robot()
+    rng = _rng()
+    q = _random_q(robot, 30, rng)
+    b, _ = _prepared(backend, _box_scene(rng))
     base = BasePose(0.2, -0.1, 0.3)
     batch = b.in_collision(q, base)
     single = np.array([b.in_collision(q[i : i + 1], base)[0] for i in range(len(q))])
@@ -382,6 +566,103 @@ def check_collision_base_pose_invariance(backend: CollisionBackend) -> None:
     )
     b1, _ = _prepared(backend, Environment(obstacles=[moved], floor_collision=False))
     assert np.array_equal(b0.in_collision(q, BasePose(0, 0, 0)), b1.in_collision(q, base))
+
+
+_CONTACT_Q = np.array([0.3, -0.2, 0.5])
+_CONTACT_BASE = BasePose(1.0, -2.0, 0.4)
+
+
+def _ball_at_gap(robot: KinematicModel, gap_m: float) -> SphereObstacle:
+    """A ball 0.3 m above the middle of the probe arm's second link at ``_CONTACT_Q``,
+    whose surface is ``gap_m`` from the nearest link shape (negative: overlapping)."""
+    frames = _CONTACT_BASE.transform() @ robot.mount @ robot.link_frames(_CONTACT_Q[None])[0]
+    ends = []
+    for shape in robot.geometry().shapes:
+        assert shape.kind in (ShapeKind.CAPSULE, ShapeKind.SPHERE), "probe arm shape kind"
+        f = frames[shape.frame]
+        p1 = shape.p1 if shape.kind == ShapeKind.CAPSULE else shape.p0
+        a, b = f[:3, :3] @ np.array(shape.p0) + f[:3, 3], f[:3, :3] @ np.array(p1) + f[:3, 3]
+        ends.append((a, b, shape.radius))
+    a, b, _ = ends[2]
+    centre = (a + b) / 2 + np.array([0.0, 0.0, 0.3])
+    clearance = math.inf
+    for a, b, radius in ends:  # distance from the centre to each capsule's surface
+        ab = b - a
+        t = float(np.clip(np.dot(centre - a, ab) / max(float(np.dot(ab, ab)), 1e-300), 0, 1))
+        clearance = min(clearance, float(np.linalg.norm(centre - a - t * ab)) - radius)
+    assert clearance - gap_m > 0.05
+    return SphereObstacle(name="ball", center=tuple(centre.tolist()), radius=clearance - gap_m)
+
+
+def _hits_ball(backend: CollisionBackend, gap_m: float) -> bool:
+    b, robot = _prepared(backend, Environment(obstacles=[_FAR], floor_collision=False))
+    assert not b.in_collision(_CONTACT_Q[None], _CONTACT_BASE)[0], "probe pose reported colliding"
+    env = Environment(obstacles=[_ball_at_gap(robot, gap_m), _FAR], floor_collision=False)
+    b, _ = _prepared(backend, env)
+    return bool(b.in_collision(_CONTACT_Q[None], _CONTACT_BASE)[0])
+
+
+def check_collision_shallow_contact(backend: CollisionBackend) -> None:
+    assert _hits_ball(backend, -0.002), "a ball 2 mm deep into a link was not detected"
+
+
+def check_collision_exact_clearance(backend: CollisionBackend) -> None:
+    assert not _hits_ball(backend, 0.002), (
+        "exact is declared, but a ball 2 mm clear of every link was reported colliding"
+    )
+
+
+def check_collision_needs_urdf(backend: CollisionBackend) -> None:
+    plain = _ProbeVariant(_probe_robot(), exports_urdf=False)
+    try:
+        fresh(backend).prepare(plain, Footprint(), Environment(obstacles=[_FAR]))
+    except ConfigError:
+        return
+    raise AssertionError("needs_urdf is declared, but prepare accepted a model without URDF")
+
+
+def check_collision_without_urdf(backend: CollisionBackend) -> None:
+    robot = _probe_robot()
+    rng = _rng()
+    q = _random_q(robot, 20, rng)
+    env = _box_scene(rng)
+    with_urdf, _ = _prepared(backend, env)
+    without = fresh(backend)
+    without.prepare(_ProbeVariant(robot, exports_urdf=False), Footprint(), env)
+    base = BasePose(0.2, -0.1, 0.3)
+    assert np.array_equal(with_urdf.in_collision(q, base), without.in_collision(q, base)), (
+        "the answers changed when the robot model does not export URDF"
+    )
+
+
+def _shape_of_kind(like: LinkShape, kind: ShapeKind) -> LinkShape:
+    """A shape of ``kind`` in place of ``like`` (a capsule along x of its frame)."""
+    placement = np.eye(4)
+    placement[:3, 3] = np.add(like.p0, like.p1) / 2
+    return dataclasses.replace(
+        like,
+        name=f"probe_{kind.value}",
+        kind=kind,
+        size=(1.0, 2 * like.radius, 2 * like.radius),
+        length=1.0,
+        placement=tuple(tuple(row) for row in placement.tolist()),
+        mesh_path=str(Path("/nonexistent/probe_link.stl")),
+    )
+
+
+def check_rejects_unsupported_link_shapes(backend: CollisionBackend) -> None:
+    robot = _probe_robot()
+    shapes = robot.geometry().shapes
+    supported = backend.tags().link_shape_kinds
+    for kind in (k for k in ShapeKind if k.value not in supported):
+        odd = _shape_of_kind(shapes[0], kind)
+        variant = _ProbeVariant(robot, shapes=(odd, *shapes[1:]))
+        try:
+            fresh(backend).prepare(variant, Footprint(), Environment(obstacles=[_FAR]))
+        except ConfigError as err:
+            assert odd.name in str(err), "the error must name the link shape"
+        else:
+            raise AssertionError(f"prepare accepted a link shape of unsupported kind {kind!r}")
 
 
 def check_footprint(backend: CollisionBackend) -> None:
@@ -489,13 +770,44 @@ def check_optimizer_tiny_budget(opt: StageOptimizer) -> None:
     assert res.n_evals == 1 and isinstance(res.status, OptimizationStatus)
 
 
+def _same_result(a: OptimizationResult, b: OptimizationResult) -> bool:
+    return np.array_equal(a.x, b.x) and a.value == b.value and a.n_evals == b.n_evals
+
+
+def _bowl_from(opt: StageOptimizer, seed: int) -> OptimizationResult:
+    return opt.maximize(_bowl, _BOUNDS, [np.array([-1.0, 1.0])], 120, seed)
+
+
 def check_optimizer_deterministic(opt: StageOptimizer) -> None:
     o = fresh(opt)
-    r1 = o.maximize(_bowl, _BOUNDS, [np.array([-1.0, 1.0])], 120, 7)
-    r2 = o.maximize(_bowl, _BOUNDS, [np.array([-1.0, 1.0])], 120, 7)  # solve, solve again
-    r3 = fresh(opt).maximize(_bowl, _BOUNDS, [np.array([-1.0, 1.0])], 120, 7)
-    for r in (r2, r3):
-        assert np.array_equal(r1.x, r.x) and r1.value == r.value and r1.n_evals == r.n_evals
+    r1 = _bowl_from(o, 7)
+    r2 = _bowl_from(o, 7)  # solve, solve again
+    r3 = _bowl_from(fresh(opt), 7)
+    assert _same_result(r1, r2) and _same_result(r1, r3)
+
+
+def check_optimizer_seed_independent(opt: StageOptimizer) -> None:
+    o = fresh(opt)
+    first = _bowl_from(o, 0)
+    for seed in (1, 2**31 - 1):
+        assert _same_result(first, _bowl_from(o, seed)), (
+            f"stochastic is False but seed {seed} changed the result"
+        )
+
+
+def check_optimizer_seed_reproducible(opt: StageOptimizer) -> None:
+    o = fresh(opt)
+    r3, r4, r3_again = _bowl_from(o, 3), _bowl_from(o, 4), _bowl_from(o, 3)
+    assert _same_result(r3, r3_again), "seed 3 again, after seed 4, gave another result"
+    assert _same_result(r4, _bowl_from(fresh(opt), 4)), "seed 4 on a new instance differs"
+
+
+def check_optimizer_keeps_x0(opt: StageOptimizer) -> None:
+    top = np.array([1.3, -0.7])  # the bowl's maximum
+    res = fresh(opt).maximize(_bowl, _BOUNDS, [top, np.array([-2.5, 1.5])], 60, 0)
+    assert res.value >= _bowl(top), (
+        f"started at the maximum {top.tolist()}, returned {res.value:.3g} at {res.x}"
+    )
 
 
 def check_optimizer_infeasible(opt: StageOptimizer) -> None:
@@ -521,6 +833,70 @@ def check_executor_propagates_errors(factory: ExecutorFactory) -> None:
         except ValueError:
             return
     raise AssertionError("an exception raised by a job did not reach the caller")
+
+
+def _where_job() -> tuple[int, int]:
+    """Job: the process and thread it runs in."""
+    return os.getpid(), threading.get_ident()
+
+
+def _affine_job(a: FloatArray, b: FloatArray, scale: float) -> tuple[FloatArray, int]:
+    """Job: ``a * scale + b`` and the process it ran in."""
+    return a * scale + b, os.getpid()
+
+
+_MEET_TIMEOUT_S = 30.0
+"""How long each job of ``check_executor_runs_concurrently`` waits for the other, seconds."""
+
+
+def _meet_job(folder: str, me: str, other: str, timeout_s: float) -> bool:
+    """Job: leave a mark in ``folder``; True if the other job's mark appears in time."""
+    Path(folder, me).touch()
+    deadline = time.monotonic() + timeout_s
+    while not Path(folder, other).exists():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.002)
+    return True
+
+
+def check_executor_runs_in_caller(factory: ExecutorFactory) -> None:
+    with fresh(factory).create() as pool:
+        where = pool.submit(_where_job).result(timeout=120)
+    assert where == (os.getpid(), threading.get_ident()), (
+        "parallel is False but the job ran outside the caller's thread"
+    )
+
+
+def check_executor_shares_process(factory: ExecutorFactory) -> None:
+    with fresh(factory).create() as pool:
+        pid, _ = pool.submit(_where_job).result(timeout=120)
+    assert pid == os.getpid(), "separate_processes is False but the job ran in another process"
+
+
+def check_executor_pickles_jobs(factory: ExecutorFactory) -> None:
+    a = np.arange(12, dtype=np.float32).reshape(3, 4)
+    b = np.linspace(0.0, 1.0, 4)
+    with fresh(factory).create() as pool:
+        out, pid = pool.submit(_affine_job, a, b, 2.5).result(timeout=120)
+    assert pid != os.getpid(), "separate_processes is declared but the job ran in the caller"
+    expected = a * 2.5 + b
+    assert isinstance(out, np.ndarray) and out.dtype == expected.dtype
+    assert np.array_equal(out, expected), "the job's numpy result changed on its way back"
+
+
+def check_executor_runs_concurrently(factory: ExecutorFactory) -> None:
+    # each job waits for the other's mark: both succeed only if they ran at the same time
+    with tempfile.TemporaryDirectory() as folder, fresh(factory).create() as pool:
+        jobs = [
+            pool.submit(_meet_job, folder, "a", "b", _MEET_TIMEOUT_S),
+            pool.submit(_meet_job, folder, "b", "a", _MEET_TIMEOUT_S),
+        ]
+        met = [job.result(timeout=_MEET_TIMEOUT_S + 120) for job in jobs]
+    assert all(met), (
+        f"parallel is declared but two jobs, each waiting up to {_MEET_TIMEOUT_S:g} s for "
+        f"the other, never ran at the same time"
+    )
 
 
 # ------------------------------------------------------------------------------ choice
@@ -552,6 +928,12 @@ def checks_for(plugin: Plugin) -> list[tuple[str, CheckFn]]:
             ("link_geometry", check_link_geometry),
         ]
         if tags is not None:
+            if tags.accepts_seeds:
+                out.append(("ik_seeds_keep_slots", check_ik_seeds_keep_slots))
+            else:
+                out.append(("ik_ignores_seeds", check_ik_ignores_seeds))
+            if tags.supports_orientation and plugin.task_mode == "pose":
+                out.append(("ik_honours_orientation", check_ik_honours_orientation))
             if tags.singularity_sign:
                 out.append(("singularity_sign", check_singularity_sign))
             if tags.exports_urdf:
@@ -560,11 +942,23 @@ def checks_for(plugin: Plugin) -> list[tuple[str, CheckFn]]:
         out += [
             ("collision_free_far_away", check_collision_free_far_away),
             ("collision_detects_obstacle", check_collision_detects_obstacle),
+            ("collision_shallow_contact", check_collision_shallow_contact),
             ("collision_vectorised_matches_single", check_collision_vectorised_matches_single),
             ("collision_base_pose_invariance", check_collision_base_pose_invariance),
             ("footprint", check_footprint),
             ("rejects_unsupported_obstacles", check_rejects_unsupported_obstacles),
         ]
+        if tags is not None:
+            if tags.exact:
+                out.append(("collision_exact_clearance", check_collision_exact_clearance))
+            if tags.needs_urdf:
+                out.append(("collision_needs_urdf", check_collision_needs_urdf))
+            else:
+                out.append(("collision_without_urdf", check_collision_without_urdf))
+                if set(ShapeKind) - set(tags.link_shape_kinds):
+                    out.append(
+                        ("rejects_unsupported_link_shapes", check_rejects_unsupported_link_shapes)
+                    )
     elif isinstance(plugin, SpaceEncoder):
         out += [
             ("encodes_path", check_encodes_path),
@@ -578,9 +972,25 @@ def checks_for(plugin: Plugin) -> list[tuple[str, CheckFn]]:
             ("optimizer_deterministic", check_optimizer_deterministic),
             ("optimizer_infeasible", check_optimizer_infeasible),
         ]
+        if tags is not None:
+            if tags.stochastic:
+                out.append(("optimizer_seed_reproducible", check_optimizer_seed_reproducible))
+            else:
+                out.append(("optimizer_seed_independent", check_optimizer_seed_independent))
+            if tags.uses_x0:
+                out.append(("optimizer_keeps_x0", check_optimizer_keeps_x0))
     elif isinstance(plugin, ExecutorFactory):
         out += [
             ("executor_runs_jobs", check_executor_runs_jobs),
             ("executor_propagates_errors", check_executor_propagates_errors),
         ]
+        if tags is not None:
+            if not tags.parallel:
+                out.append(("executor_runs_in_caller", check_executor_runs_in_caller))
+            elif not tags.multi_machine:  # the jobs meet through this machine's files
+                out.append(("executor_runs_concurrently", check_executor_runs_concurrently))
+            if tags.separate_processes:
+                out.append(("executor_pickles_jobs", check_executor_pickles_jobs))
+            else:
+                out.append(("executor_shares_process", check_executor_shares_process))
     return out

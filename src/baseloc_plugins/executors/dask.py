@@ -70,7 +70,10 @@ class DaskExecutorFactory(ExecutorFactory):
         super().__init__(params)
 
     def tags(self) -> ExecutorTags:
-        return ExecutorTags(parallel=True, separate_processes=True, multi_machine=True)
+        """Worker processes; on other machines only through a scheduler ``address``."""
+        return ExecutorTags(
+            parallel=True, separate_processes=True, multi_machine=self.params.address is not None
+        )
 
     def create(self) -> concurrent.futures.Executor:
         from distributed import Client, LocalCluster

@@ -33,6 +33,11 @@ class ProcessExecutorFactory(ExecutorFactory):
 
     params: Params
 
+    @classmethod
+    def example_params(cls) -> dict[str, object]:
+        """Two workers: the contract checks run two jobs at once, whatever the CPU count."""
+        return {"max_workers": 2}
+
     def tags(self) -> ExecutorTags:
         return ExecutorTags(parallel=True, separate_processes=True)
 
