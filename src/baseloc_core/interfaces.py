@@ -110,7 +110,8 @@ class KinematicTags:
         ``solve_ik`` returns every solution by construction (closed form); numerical models
         set this False and find solutions by multi-start search.
     accepts_seeds:
-        ``solve_ik`` uses warm-start seeds (numerical continuation).
+        ``solve_ik`` uses warm-start seeds (numerical continuation), keeping each seeded
+        branch in its slot.
     singularity_sign:
         ``singularity_sign`` is implemented.
     exports_urdf:
@@ -204,7 +205,10 @@ class KinematicModel(Plugin):
         seeds:
             Optional ``(n, s, dof)`` joint vectors near which solutions are expected (for
             instance the solutions found at a nearby base pose); NaN rows are ignored.
-            Models whose ``tags().accepts_seeds`` is False ignore them.
+            Models whose ``tags().accepts_seeds`` is False ignore them; the others keep
+            branches in their slots: a solution reached from seed column ``j <
+            max_solutions`` is returned in slot ``j`` (so a seed that is already a
+            solution comes back where it was).
 
         Returns
         -------
