@@ -153,6 +153,108 @@ def test_wenger_is_cuspidal_solutions_split_two_and_two() -> None:
         assert sorted(signs.tolist()) == [-1, -1, 1, 1]
 
 
+CUSPS = WENGER["structure"]["cusp_points_rho_z"]
+
+
+@pytest.mark.parametrize("cusp", CUSPS, ids=lambda c: f"rho={c[0]},z={c[1]}")
+def test_wenger_cusp_points_are_triple_roots(cusp: list[float]) -> None:
+    """At a cusp point three IK solutions meet (a fold has two): three roots of the quartic
+    coincide, and the solution there sits on the singularity, det J = 0."""
+    m = model()
+    point = np.array([[cusp[0], 0.0, cusp[1]]])
+    t = np.roots(m.quartic_coefficients(point)[0])
+    theta3 = 2.0 * np.arctan(t)  # complex where rounding of the 8-digit cusp splits the root
+    gap = np.abs(theta3[:, None] - theta3[None, :])
+    triple = [i for i in range(4) if np.sort(gap[i])[2] < 5e-3]  # itself and two others
+    assert len(triple) == 3
+    assert gap[np.setdiff1d(np.arange(4), triple)[0], triple].min() > 0.5
+    q = solutions(m, point)[0]
+    det = m.jacobian_det(q)
+    meeting = int(np.argmin(np.abs(det)))
+    assert abs(det[meeting]) < 1e-3 and np.delete(np.abs(det), meeting).min() > 1.0
+    merged = float(np.mean(theta3[triple].real))
+    assert abs((q[meeting, 2] - merged + np.pi) % (2 * np.pi) - np.pi) < 5e-3
+
+
+@pytest.mark.parametrize("cusp", CUSPS, ids=lambda c: f"rho={c[0]},z={c[1]}")
+def test_wenger_four_solution_region_pinches_at_the_cusps(cusp: list[float]) -> None:
+    """Around a cusp the 4-solution region is a wedge between two fold curves that meet
+    tangentially: it touches every small circle about the cusp but fills a vanishing share
+    of it (about sqrt(radius)), where a smooth fold boundary would fill half."""
+    m = model()
+    angle = np.linspace(0.0, 2 * np.pi, 7200, endpoint=False)
+    share = []
+    for radius in (0.02, 0.002):
+        ring = np.stack(
+            [
+                cusp[0] + radius * np.cos(angle),
+                np.zeros_like(angle),
+                cusp[1] + radius * np.sin(angle),
+            ],
+            axis=1,
+        )
+        counts = m.solve_ik(IKTargets(ring)).counts
+        assert set(counts.tolist()) == {2, 4}
+        share.append(float(np.mean(counts == 4)))
+    assert share[0] < 0.1 and share[1] < share[0] / 2
+
+
+def _aspects(m: Analytic3R, n: int) -> tuple[np.ndarray, dict[int, int]]:
+    """Aspects on an ``n x n`` grid of (q2, q3) over [-pi, pi)^2: the connected regions
+    where det J keeps its sign, the grid glued into a torus (det J does not depend on q1,
+    so these are the aspects of the whole joint space). Labels ``(n, n)`` and the sign of
+    det J in each aspect."""
+    from scipy import ndimage
+
+    g = -np.pi + (np.arange(n) + 0.5) * (2 * np.pi / n)
+    q2, q3 = np.meshgrid(g, g, indexing="ij")
+    sign = m.singularity_sign(np.stack([np.zeros(n * n), q2.ravel(), q3.ravel()], axis=1))
+    sign = sign.reshape(n, n)
+    assert (sign != 0).all()
+    labels = np.zeros((n, n), dtype=int)
+    sign_of: dict[int, int] = {}
+    for s in (-1, 1):
+        lab, count = ndimage.label(sign == s)  # face neighbours inside the square
+        offset = int(labels.max())
+        labels[lab > 0] = lab[lab > 0] + offset
+        sign_of.update({offset + k: s for k in range(1, count + 1)})
+    parent = {k: k for k in sign_of}
+
+    def root(k: int) -> int:
+        while parent[k] != k:
+            k = parent[k]
+        return k
+
+    # cells facing each other across q2 = +-pi or q3 = +-pi are neighbours too
+    for a, b in ((labels[0], labels[-1]), (labels[:, 0], labels[:, -1])):
+        for i, j in zip(a.tolist(), b.tolist(), strict=True):
+            if sign_of[i] == sign_of[j]:
+                parent[root(i)] = root(j)
+    glued = np.vectorize(root)(labels)
+    return glued, {k: sign_of[k] for k in np.unique(glued).tolist()}
+
+
+def test_wenger_aspects() -> None:
+    """Two aspects, as the reference says, one for each sign of det J; every target with
+    four solutions has two in each aspect, so two solutions of one target lie in one
+    aspect and are joined without crossing a singularity (the arm is cuspidal)."""
+    m = model()
+    n = 360
+    labels, sign_of = _aspects(m, n)
+    assert len(sign_of) == WENGER["structure"]["aspects"] == 2
+    assert sorted(sign_of.values()) == [-1, 1]
+    grid = WENGER["solution_count_grid"]
+    x, z = np.meshgrid(grid["x"], grid["z"], indexing="ij")
+    points = np.stack([x.ravel(), np.zeros(x.size), z.ravel()], axis=1)
+    sol = m.solve_ik(IKTargets(points))
+    four = np.nonzero(sol.counts == 4)[0]
+    assert len(four) == (np.array(grid["counts"]) == 4).sum()
+    for i in four:
+        cell = np.floor((sol.q[i, :, 1:] + np.pi) % (2 * np.pi) / (2 * np.pi / n)).astype(int)
+        aspects = labels[cell[:, 0] % n, cell[:, 1] % n]
+        assert sorted(np.unique(aspects, return_counts=True)[1].tolist()) == [2, 2]
+
+
 def test_wenger_jacobian_determinant_formula() -> None:
     w = WENGER["params"]
     q = np.random.default_rng(0).uniform(-np.pi, np.pi, (200, 3))
