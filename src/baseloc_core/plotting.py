@@ -32,6 +32,7 @@ _GAP_COLOURS = {
     "collision": "#9467bd",
     "branch_break": "#ff7f0e",
     "base_infeasible": "#8c564b",
+    "search_missed": "#7f7f7f",
 }
 
 

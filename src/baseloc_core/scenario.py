@@ -27,6 +27,7 @@ from baseloc_core.interfaces import (
     StageOptimizer,
 )
 from baseloc_core.motion import MotionChecker, MotionSettings
+from baseloc_core.planning.assemble import drop_redundant_stages, probe_gaps
 from baseloc_core.planning.dp import DPSettings, plan_dp
 from baseloc_core.planning.greedy import plan_greedy
 from baseloc_core.planning.stage import SearchSettings, StageJob, StageOutcome, StageSolver
@@ -220,6 +221,11 @@ class Run:
             )
             plan = checker.check_plan(plan)
             plan.statistics.setdefault("wall_time_s", {})["motion_check"] = time.perf_counter() - t0
+        plan = drop_redundant_stages(plan)
+        if plan.gaps:
+            if progress is not None:
+                progress(f"probing {len(plan.gaps)} gap(s): physical, or missed by the search?")
+            plan = probe_gaps(self.solver, plan)
         return plan
 
 

@@ -409,6 +409,8 @@ class NodeStatus(enum.IntEnum):
     COLLISION = 2
     BRANCH_BREAK = 3
     BASE_INFEASIBLE = 4
+    SEARCH_MISSED = 5
+    """Gaps only: some base covers the stretch, but the plan's stages do not."""
 
     @property
     def label(self) -> str:

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from baseloc_core.planning.stage import StageOutcome, StageSolver
-from baseloc_core.types import BasePose, Gap, NodeStatus, Stage
+from baseloc_core.types import BasePose, Gap, NodeStatus, Plan, Stage
 
 _REASON_TEXT = {
     NodeStatus.OUT_OF_REACH: "no IK solution within the joint limits",
@@ -17,6 +17,11 @@ _REASON_TEXT = {
     NodeStatus.BASE_INFEASIBLE: "the base cannot stand there (footprint collides or leaves "
     "the floor region)",
 }
+
+_SEARCH_HINT = (
+    "raise planner.max_stages, planner.evaluations_per_state, planner.n_states or "
+    "planner.screening_points, or try another optimizer"
+)
 
 
 @dataclass(frozen=True)
@@ -117,3 +122,94 @@ def gaps_of(solver: StageSolver, decisions: list[Decision], stages: list[Stage])
         )
         i = j + 1
     return gaps
+
+
+def probe_gaps(solver: StageSolver, plan: Plan) -> Plan:
+    """Tell physical gaps from search misses.
+
+    A gap's reason is first read from the nearest stage base. Here every gap that holds
+    cell points is probed from the screening pattern of candidate bases around it: if one
+    of them follows at least half of the gap's cells on one continuous collision-free
+    branch, the stretch is coverable and the gap becomes ``SEARCH_MISSED`` (naming that
+    base); otherwise the detail says that none of the probed bases does better.
+    """
+    if not plan.gaps:
+        return plan
+    cells = solver.cells
+    out: list[Gap] = []
+    n_probes = 0
+    for g in plan.gaps:
+        inside = np.nonzero((cells.t_ref >= g.t_start - 1e-12) & (cells.t_ref <= g.t_end + 1e-12))[
+            0
+        ]
+        if inside.size == 0:
+            out.append(g)
+            continue
+        a, s = int(inside[0]), int(inside[-1])
+        best: tuple[int, BasePose] | None = None
+        probes = solver.candidates(a, s)
+        for base in probes:
+            n_probes += 1
+            cmap = solver.evaluator.evaluate(base, a, s + 1)
+            starts = np.arange(cmap.n_cells)[:, None]
+            runs = np.where(cmap.run_end >= 0, cmap.run_end - starts + 1, 0)
+            longest = int(runs.max()) if runs.size else 0  # cells on one continuous branch
+            if best is None or longest > best[0]:
+                best = (longest, base)
+        if best is not None and 2 * best[0] >= inside.size:
+            b = best[1]
+            out.append(
+                replace(
+                    g,
+                    reason=NodeStatus.SEARCH_MISSED,
+                    detail=f"From the base at ({b.x:.2f}, {b.y:.2f}) m the arm follows "
+                    f"{best[0]} of its {inside.size} cells on one continuous collision-free "
+                    f"branch, but no stage of the plan covers them (a miss of the search: "
+                    f"{_SEARCH_HINT}). {g.detail}",
+                )
+            )
+        else:
+            out.append(
+                replace(
+                    g,
+                    detail=f"{g.detail.rstrip('.')}; none of {len(probes)} bases probed "
+                    f"around it does better.",
+                )
+            )
+    result = replace(plan, gaps=out)
+    result.statistics = dict(plan.statistics)
+    result.statistics["gap_probe_evaluations"] = n_probes
+    return result
+
+
+def drop_redundant_stages(plan: Plan) -> Plan:
+    """The plan without stages whose whole interval the other stages already cover (a
+    stop that adds nothing is not worth making); stages are renumbered."""
+    stages = list(plan.stages)
+    changed = True
+    while changed:
+        changed = False
+        for i, st in enumerate(stages):
+            others = [o for j, o in enumerate(stages) if j != i]
+            if others and _covered_by(st.t_start, st.t_end, others):
+                del stages[i]
+                changed = True
+                break
+    if len(stages) == len(plan.stages):
+        return plan
+    renumbered = [replace(st, index=k + 1) for k, st in enumerate(stages)]
+    result = replace(plan, stages=renumbered)
+    result.statistics = dict(plan.statistics)
+    result.statistics["redundant_stages_dropped"] = len(plan.stages) - len(stages)
+    return result
+
+
+def _covered_by(lo: float, hi: float, stages: list[Stage]) -> bool:
+    reach = lo
+    for a, b in sorted((s.t_start, s.t_end) for s in stages):
+        if a > reach + 1e-12:
+            break
+        reach = max(reach, b)
+        if reach >= hi - 1e-12:
+            return True
+    return reach >= hi - 1e-12

@@ -1,0 +1,85 @@
+"""Gap reasons tell physics from search misses; stops that add nothing are dropped."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from baseloc_core.config import parse_scenario
+from baseloc_core.planning.assemble import drop_redundant_stages
+from baseloc_core.scenario import Run, load_builtin
+from baseloc_core.types import BasePose, NodeStatus, Plan, Stage
+
+from .conftest import ROOT
+
+
+def _stage(index: int, lo: float, hi: float) -> Stage:
+    return Stage(
+        index=index,
+        base=BasePose(0.0, float(index), 0.0),
+        t_start=lo,
+        t_end=hi,
+        cells=np.array([index]),
+        branch=np.array([0]),
+        joint_path=np.zeros((1, 3)),
+        volume=0.1,
+    )
+
+
+def test_a_stop_that_adds_nothing_is_dropped() -> None:
+    plan = Plan(
+        stages=[_stage(1, 0.0, 5.0), _stage(2, 2.0, 4.0), _stage(3, 4.5, 9.0)],
+        gaps=[],
+        path_length=9.0,
+    )
+    out = drop_redundant_stages(plan)
+    assert [(s.t_start, s.t_end) for s in out.stages] == [(0.0, 5.0), (4.5, 9.0)]
+    assert [s.index for s in out.stages] == [1, 2]
+    assert out.statistics["redundant_stages_dropped"] == 1
+    assert out.complete
+    kept = Plan(stages=[_stage(1, 0.0, 5.0), _stage(2, 4.0, 9.0)], gaps=[], path_length=9.0)
+    assert drop_redundant_stages(kept) is kept
+
+
+def _starved(max_stages: int) -> dict[str, Any]:
+    """The paper scenario with too few stages allowed: what is left is a search limit."""
+    doc: dict[str, Any] = load_builtin().model_dump(mode="json")
+    doc["name"] = "starved"
+    doc["planner"]["max_stages"] = max_stages
+    doc["output"]["dir"] = None
+    return doc
+
+
+def test_uncovered_but_coverable_stretch_is_a_search_miss() -> None:
+    run = Run.build(parse_scenario(_starved(2), "<starved>", ROOT))
+    plan = run.plan()
+    assert not plan.complete and len(plan.stages) == 2
+    missed = [g for g in plan.gaps if g.reason == NodeStatus.SEARCH_MISSED]
+    assert missed, [(g.reason, g.detail) for g in plan.gaps]
+    assert "continuous collision-free branch" in missed[0].detail
+    assert "planner.max_stages" in missed[0].detail
+    assert plan.statistics["gap_probe_evaluations"] > 0
+
+
+def test_physical_gap_stays_physical() -> None:
+    """A stretch no base can reach keeps its reason, and says the probes agree."""
+    doc = {
+        "name": "climb",
+        "robot": {
+            "plugin": "analytic_3r",
+            "params": {
+                "preset": "wenger_orthogonal",
+                "link_radius_m": 0.1,
+                "mount": {"xyz_m": [0, 0, 1.2]},
+            },
+        },
+        "task": {"polyline": [[1.5, 0, 1.2], [1.5, 0, 9.0]]},
+        "encoder": {"plugin": "octree", "params": {"cell_size_m": 0.2}},
+        "planner": {"max_stages": 3},
+    }
+    run = Run.build(parse_scenario(doc, "<climb>", ROOT))
+    plan = run.plan()
+    top = max(plan.gaps, key=lambda g: g.t_end)
+    assert top.reason == NodeStatus.OUT_OF_REACH
+    assert "bases probed around it does better" in top.detail
