@@ -218,7 +218,8 @@ def report_markdown(plan: Plan, scenario_name: str, description: str, figures: l
             "",
             "Per stage and input state s: the optimal decision d* (base), the accumulated "
             "value f, the stage return r (volume, m^3, minus the penalty when the segment "
-            "start is missed), the output state s~ and the back-pointer to the "
+            "start is missed, plus a tie-break smaller than one cell's volume that favours "
+            "bases reaching further along t), the output state s~ and the back-pointer to the "
             "predecessor state (row of the previous stage).",
             "",
         ]

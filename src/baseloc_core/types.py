@@ -611,7 +611,9 @@ class DPEntry:
     value:
         f_i(s_i): the accumulated return (covered volume, m^3, minus penalties).
     stage_return:
-        r_i: this stage's return alone (eq. 6 with the penalty of eq. 13).
+        r_i: this stage's return alone (eq. 6 with the penalty of eq. 13), m^3, plus the
+        planner's tie-break (less than one cell's volume over the whole path) that prefers,
+        among equal volumes, the base reaching further along t.
     output_state:
         s~_i: the largest arc length reached continuously (eq. 7), metres.
     start_included:
