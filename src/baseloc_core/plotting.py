@@ -252,7 +252,8 @@ def plot_coverage(plan: Plan, title: str, out: Path) -> None:
 
 
 def plot_joints(plan: Plan, t_ref: FloatArray, title: str, out: Path) -> None:
-    """Joint angles along t for every stage (the joint path handed to the controller)."""
+    """Joint angles along t for every stage: the dense motion of the motion check as lines
+    (what the arm executes), the cell points the planner checked as dots."""
     dof = plan.stages[0].joint_path.shape[1] if plan.stages else 1
     fig, axes = plt.subplots(
         dof, 1, figsize=(8, 1.3 * dof + 0.8), dpi=110, sharex=True, squeeze=False
@@ -261,7 +262,11 @@ def plot_joints(plan: Plan, t_ref: FloatArray, title: str, out: Path) -> None:
     for s, c in zip(plan.stages, colours, strict=False):
         t = t_ref[s.cells]
         for j in range(dof):
-            axes[j, 0].plot(t, s.joint_path[:, j], color=c, lw=1.4)
+            if s.motion_t is not None and s.motion_q is not None:
+                axes[j, 0].plot(s.motion_t, s.motion_q[:, j], color=c, lw=1.2)
+                axes[j, 0].plot(t, s.joint_path[:, j], ".", color=c, ms=2.5)
+            else:
+                axes[j, 0].plot(t, s.joint_path[:, j], color=c, lw=1.4)
     for j in range(dof):
         axes[j, 0].set_ylabel(f"q{j + 1} (rad)", fontsize=8)
         axes[j, 0].grid(True, lw=0.3)
