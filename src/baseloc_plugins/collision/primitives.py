@@ -345,11 +345,12 @@ class PrimitivesBackend(CollisionBackend):
     params: Params
 
     def tags(self) -> CollisionTags:
-        """Capsule and sphere links; box, cylinder, sphere and capsule obstacles; exact."""
+        """Capsule and sphere links; box, cylinder, sphere and capsule obstacles; exact,
+        unless a safety margin makes it conservative on purpose."""
         return CollisionTags(
             obstacle_kinds=frozenset({"box", "cylinder", "sphere", "capsule"}),
             link_shape_kinds=frozenset({"capsule", "sphere"}),
-            exact=True,
+            exact=self.params.margin_m == 0.0,
             needs_urdf=False,
         )
 
