@@ -125,8 +125,10 @@ class PlannerSection(_Section):
     """The multistage planner (paper section 3) or the greedy baseline.
 
     State values left empty are derived from the arm's horizontal reach R at the path:
-    first states R x (1, 0.89, 0.78, 0.67), alpha_min = 0.78 R, alpha_max = R; for the
-    paper's 4.5 m arm these are the paper's 4.5/4.0/3.5/3.0 m and 3.5/4.5 m.
+    first states R x (1, 0.89, 0.78, 0.67), alpha_min = 0.78 R, alpha_max = R. For the
+    paper's arm (4.5 m span, reach 4.662 m; R = 4.675 m, its certified ``reach_m`` at
+    shoulder height) these are 4.67/4.16/3.64/3.12 m and 3.64/4.67 m; the paper scenario
+    sets the paper's 4.5/4.0/3.5/3.0 m and 3.5/4.5 m explicitly.
     """
 
     kind: Literal["dp", "greedy"] = Field("dp", description="Multistage DP or greedy stages.")

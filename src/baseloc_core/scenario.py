@@ -131,6 +131,7 @@ class Run:
             cells,
             ContinuityRule(cap.continuity_gain_rad_per_m, cap.use_singularity_sign),
             scenario.environment.floor_region,
+            footprint=scenario.robot.footprint,  # the whole body must stand in the region
         )
         pl = scenario.planner
         penalty = pl.penalty_lambda or float(cells.volumes.sum())
