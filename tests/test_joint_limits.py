@@ -43,7 +43,7 @@ def _scenario(lower: list[float], upper: list[float]) -> dict[str, Any]:
         },
         "environment": {
             "obstacles": [],
-            "floor_region": {"polygon": [[-0.6, -0.6], [0.6, -0.6], [0.6, 0.6], [-0.6, 0.6]]},
+            "floor_region": {"polygon": [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]},
         },
         "task": {"polyline": arc},
         "encoder": {"plugin": "octree", "params": {"cell_size_m": 0.25}},

@@ -155,3 +155,28 @@ def test_end_beyond_reach_is_cut_exactly() -> None:
     gap = checked.gaps[-1]
     assert gap.reason == NodeStatus.OUT_OF_REACH and "cannot reach" in gap.detail
     assert gap.t_start == pytest.approx(end) and gap.t_end == pytest.approx(claimed.t_end)
+
+
+def test_joints_with_stops_are_shifted_by_whole_turns_into_their_limits() -> None:
+    """A joint compared modulo 2 pi but with real stops (a UR joint limited to +-2 pi):
+    the stage is moved by whole turns into the limits; a joint without stops is not."""
+    from types import SimpleNamespace
+
+    two_pi = 2 * np.pi
+    robot = SimpleNamespace(
+        joint_limits=(np.array([-two_pi, -np.pi]), np.array([two_pi, np.pi])),
+        continuous_joints=np.array([False, True]),
+        task_mode="position",
+    )
+    checker = MotionChecker(robot, None, None, None)  # type: ignore[arg-type]
+    q = np.array([[-7.0, 4.0], [-6.6, 4.2], [-6.4, 4.4]])  # joint 1 below -2 pi
+    is_cell = np.array([True, False, True])
+    shift = checker._turns(q, is_cell)
+    assert shift[0] == pytest.approx(two_pi) and shift[1] == 0.0
+    assert checker.within_limits(q + shift).all()
+    assert not checker.within_limits(q).any()
+    # a path longer than the range cannot fit: the shift keeps the cell points inside
+    long = np.array([[-6.0, 0.0], [0.0, 0.0], [6.0, 0.0], [8.0, 0.0]])
+    shift = checker._turns(long, np.array([True, True, True, False]))
+    assert shift[0] == 0.0
+    assert checker.within_limits(long + shift).tolist() == [True, True, True, False]

@@ -37,6 +37,7 @@ from baseloc_core.types import (
     TaskCells,
     TaskPath,
     UrdfDescription,
+    continuous_joints,
 )
 
 
@@ -148,12 +149,21 @@ class KinematicModel(Plugin):
     def joint_limits(self) -> tuple[FloatArray, FloatArray]:
         """``(lower, upper)`` joint limits, each ``(dof,)``, radians.
 
-        A joint whose range spans a full turn (``upper - lower >= 2 pi``) is continuous
-        (``baseloc_core.types.continuous_joints``): the framework compares its angles
-        modulo 2 pi and unwraps it along joint paths, which may then leave ``[lower,
-        upper]``; a model that exports URDF writes it as a ``continuous`` joint. Narrower
-        ranges are hard limits.
+        A joint whose range spans a full turn (``upper - lower >= 2 pi``) is compared
+        modulo 2 pi and unwrapped along joint paths. Whether its limits are real is
+        ``continuous_joints``: a continuous joint turns without stops (its joint path may
+        leave ``[lower, upper]``); otherwise (e.g. a UR joint limited to +-2 pi) the
+        motion check shifts each stage's path by whole turns into the limits and cuts it
+        where it cannot fit. Narrower ranges are hard limits.
         """
+
+    @property
+    def continuous_joints(self) -> BoolArray:
+        """``(dof,)`` True for joints without stops. Default: the joints whose range spans
+        a full turn (``baseloc_core.types.continuous_joints``); models that know their
+        joint types (a URDF's ``continuous`` versus ``revolute``) override it."""
+        lower, upper = self.joint_limits
+        return continuous_joints(lower, upper)
 
     @property
     @abc.abstractmethod

@@ -84,8 +84,11 @@ class StageMotion:
         ``(m, dof)`` joint vectors at the samples, radians, unwrapped along the motion.
     t_start, t_end:
         The verified interval, metres.
-    failure:
+    failure_start, failure_end:
         Why the planned interval was cut, per side: ``(reason, t)`` or ``None``.
+    shift:
+        ``(dof,)`` whole turns (radians) added to joints that are compared modulo 2 pi
+        but have stops, to bring the stage inside their limits; zero elsewhere.
     """
 
     t: FloatArray
@@ -94,6 +97,7 @@ class StageMotion:
     t_end: float
     failure_start: tuple[NodeStatus, float] | None
     failure_end: tuple[NodeStatus, float] | None
+    shift: FloatArray
 
 
 class MotionChecker:
@@ -110,7 +114,12 @@ class MotionChecker:
         self.robot, self.collision, self.path, self.cells = robot, collision, path, cells
         self.settings = settings or MotionSettings()
         lower, upper = robot.joint_limits
-        self.wraps = wraps_full_turn(np.asarray(lower, float), np.asarray(upper, float))
+        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+        self.wraps = wraps_full_turn(self.lower, self.upper)
+        # compared modulo 2 pi, but with real stops: each stage is shifted by whole turns
+        # into the limits, and cut where it cannot fit
+        self.stops = self.wraps & ~np.asarray(robot.continuous_joints, dtype=bool)
+        self.hard = ~np.asarray(robot.continuous_joints, dtype=bool)
         self.pose = robot.task_mode == "pose"
         self.n_samples = 0
 
@@ -146,6 +155,32 @@ class MotionChecker:
             hit = np.asarray(self.collision.in_collision(q[idx], stage.base), dtype=bool)
             status[idx[hit]] = int(NodeStatus.COLLISION)
         return q, status
+
+    def within_limits(self, q: FloatArray) -> np.ndarray:
+        """``(m,)`` True where every joint with stops is inside its limits."""
+        h = self.hard
+        lo, hi = self.lower[h] - 1e-9, self.upper[h] + 1e-9
+        return np.asarray(np.all((q[:, h] >= lo) & (q[:, h] <= hi), axis=1))
+
+    def _turns(self, q: FloatArray, is_cell: np.ndarray) -> FloatArray:
+        """Per joint, the whole-turn shift (radians, a multiple of 2 pi; zero for joints
+        without stops or not compared modulo 2 pi) that puts the most samples of a stage
+        inside the limits, cell points counting most."""
+        shift = np.zeros(q.shape[1])
+        weight = np.where(is_cell, 1000.0, 1.0)
+        for j in np.nonzero(self.stops)[0]:
+            v = q[:, j]
+            k_lo = int(np.floor((self.lower[j] - v.max()) / TWO_PI)) - 1
+            k_hi = int(np.ceil((self.upper[j] - v.min()) / TWO_PI)) + 1
+            best = (-1.0, 0.0)
+            for k in range(k_lo, k_hi + 1):
+                w = v + k * TWO_PI
+                inside = (w >= self.lower[j] - 1e-9) & (w <= self.upper[j] + 1e-9)
+                score = float(weight[inside].sum()) - 1e-6 * abs(k)  # fewest turns on ties
+                if score > best[0]:
+                    best = (score, k * TWO_PI)
+            shift[j] = best[1]
+        return shift
 
     def _initial(self, stage: Stage) -> tuple[FloatArray, FloatArray, np.ndarray]:
         """Arc lengths and guesses of the first samples: the interval ends, the cell points
@@ -184,6 +219,9 @@ class MotionChecker:
             q = np.concatenate([q, q_new])[order]
             status = np.concatenate([status, s_new])[order]
             is_cell = np.concatenate([is_cell, np.zeros(len(t_new), dtype=bool)])[order]
+        shift = self._turns(q, is_cell)
+        q = q + shift
+        status[(status == NodeStatus.FREE) & ~self.within_limits(q)] = int(NodeStatus.OUT_OF_REACH)
         ok = status == NodeStatus.FREE
         edge_ok = self._steps(q) <= st.jump_rad
         lo, hi = _best_run(ok, edge_ok, is_cell, t)
@@ -205,7 +243,9 @@ class MotionChecker:
             fail_end = (NodeStatus(int(reason)), float(t[hi + 1]))
         keep = np.concatenate([[True], np.diff(t_run) > 0])
         t_run, q_run = t_run[keep], q_run[keep]
-        return StageMotion(t_run, q_run, float(t_run[0]), float(t_run[-1]), fail_start, fail_end)
+        return StageMotion(
+            t_run, q_run, float(t_run[0]), float(t_run[-1]), fail_start, fail_end, shift
+        )
 
     def _steps(self, q: FloatArray) -> FloatArray:
         if len(q) < 2:
@@ -224,7 +264,8 @@ class MotionChecker:
             t_mid = 0.5 * (t_ok + t_bad)
             q_mid, s_mid = self.solve(stage, np.array([t_mid]), q_ok[None])
             step = float(np.abs(q_mid[0] - q_ok).max())
-            if s_mid[0] == NodeStatus.FREE and step <= st.jump_rad:
+            inside = bool(self.within_limits(q_mid)[0])
+            if s_mid[0] == NodeStatus.FREE and inside and step <= st.jump_rad:
                 t_ok, q_ok = t_mid, q_mid[0]
                 ts.append(t_mid)
                 qs.append(q_mid[0])
@@ -251,7 +292,7 @@ class MotionChecker:
                 t_end=m.t_end,
                 cells=kept,
                 branch=s.branch[inside],
-                joint_path=s.joint_path[inside],
+                joint_path=s.joint_path[inside] + m.shift,
                 volume=float(self.cells.volumes[kept].sum()),
                 motion_t=m.t,
                 motion_q=m.q,

@@ -1,7 +1,7 @@
 """Checking a plan after the fact, with the scenario's own models.
 
 Every stage's joint path must reproduce its path points by forward kinematics, be free of
-collisions, stay within the joint limits and move by no more than the continuity bound
+collisions, stay within the limits of every joint with stops (all but continuous joints) and move by no more than the continuity bound
 between consecutive cells. When the plan went through the motion check, its dense samples
 must also reproduce the path at their arc lengths, be collision-free and move by no more
 than the jump bound between samples. The result goes into ``plan.json`` so that a plan
@@ -51,7 +51,7 @@ def verify_plan(
         err = np.linalg.norm(robot.forward(q)[:, :3, 3] - targets, axis=1)
         hits = int(np.count_nonzero(collision.in_collision(q, st.base)))
         tol = 1e-9
-        limited = ~wraps
+        limited = ~np.asarray(robot.continuous_joints, dtype=bool)  # joints with stops
         violations = int(
             np.count_nonzero(
                 (q[:, limited] < lower[limited] - tol) | (q[:, limited] > upper[limited] + tol)
