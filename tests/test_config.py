@@ -181,7 +181,7 @@ def test_task_file_bad_shape(tmp_path: Path) -> None:
 
 def test_every_numeric_field_states_its_unit() -> None:
     schema = json_schema()
-    units = ("metre", "m^3", "radian", "count", "second", "rad", "unitless", "probability")
+    units = ("metre", "m^3", "radian", "count", "second", "rad", "unitless")
     missing = []
 
     def walk(node: object, where: str) -> None:
@@ -191,7 +191,7 @@ def test_every_numeric_field_states_its_unit() -> None:
                 kinds = {sub.get("type")} | {a.get("type") for a in sub.get("anyOf", [])}
                 if kinds & {"number", "integer"} or ("items" in sub and "prefixItems" in str(sub)):
                     desc = sub.get("description", "")
-                    if not any(u in desc.lower() for u in units) and key not in ("version",):
+                    if not any(u in desc.lower() for u in units):
                         missing.append(f"{where}.{key}")
             for key, sub in node.items():
                 walk(sub, f"{where}.{key}")
