@@ -762,6 +762,109 @@ def test_missing_joint_is_named() -> None:
         load_arm(desc, "chain")
 
 
+def _twins_link(name: str) -> str:
+    spheres = "".join(
+        f'<collision><origin xyz="0 0 {z}"/><geometry><sphere radius="0.1"/></geometry></collision>'
+        for z in (0.0, 0.15)
+    )
+    return f'<link name="{name}">{spheres}</link>'
+
+
+def _twins_joint(name: str, parent: str, child: str) -> str:
+    limit = '<axis xyz="0 1 0"/><limit lower="-3.1" upper="3.1" effort="1" velocity="1"/>'
+    return (
+        f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
+        f'<child link="{child}"/><origin xyz="0 0 0.3"/>{limit}</joint>'
+    )
+
+
+# Two overlapping spheres per link, each link's lower sphere overlapping its parent's upper
+# one; l3 hangs on l2 by a fixed joint of its own name (as z1's gripperStator).
+_TWINS_URDF = f"""<?xml version="1.0"?>
+<robot name="twins">
+  {"".join(_twins_link(n) for n in ("l0", "l1", "l2"))}
+  <link name="l3"><collision><geometry><sphere radius="0.1"/></geometry></collision></link>
+  {_twins_joint("a", "l0", "l1")}
+  {_twins_joint("b", "l1", "l2")}
+  <joint name="l3" type="fixed"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0 0 0.3"/></joint>
+</robot>
+"""
+
+
+def _names(*pairs: str) -> set[frozenset[str]]:
+    return {frozenset(p.split("-")) for p in pairs}
+
+
+@pytest.mark.parametrize(
+    ("joints", "srdf", "expected"),
+    [
+        (
+            ("a", "b"),
+            None,
+            _names(
+                "l0_0-l2_0", "l0_0-l2_1", "l0_1-l2_0", "l0_1-l2_1",
+                "l0_0-l3_0", "l0_1-l3_0", "l1_0-l3_0", "l1_1-l3_0",
+            ),
+        ),
+        # an SRDF without disable_collisions still leaves joined links out
+        (
+            ("a", "b"),
+            '<robot name="twins"/>',
+            _names(
+                "l0_0-l2_0", "l0_0-l2_1", "l0_1-l2_0", "l0_1-l2_1",
+                "l0_0-l3_0", "l0_1-l3_0", "l1_0-l3_0", "l1_1-l3_0",
+            ),
+        ),
+        (
+            ("a", "b"),
+            '<robot name="twins"><disable_collisions link1="l2" link2="l0"/></robot>',
+            _names("l0_0-l3_0", "l0_1-l3_0", "l1_0-l3_0", "l1_1-l3_0"),
+        ),
+        # b locked: l1, l2 and l3 are one body
+        (
+            ("a",),
+            None,
+            _names("l0_0-l2_0", "l0_0-l2_1", "l0_1-l2_0", "l0_1-l2_1", "l0_0-l3_0", "l0_1-l3_0"),
+        ),
+    ],
+)  # fmt: skip
+def test_self_pairs_leave_out_bodies_joints_and_the_srdf(
+    joints: tuple[str, ...], srdf: str | None, expected: set[frozenset[str]]
+) -> None:
+    arm = load_arm(UrdfDescription(_TWINS_URDF, srdf, (), joints, "l3"), "twins")
+    assert _pair_names(arm) == expected
+    assert len(arm.geometry.collisionPairs) == len(expected)
+
+
+def test_srdf_must_be_xml() -> None:
+    desc = UrdfDescription(_TWINS_URDF, "<robot>", (), ("a", "b"), "l3")
+    with pytest.raises(ConfigError, match="The SRDF of twins is not valid XML"):
+        load_arm(desc, "twins")
+
+
+def _urdf_model(tmp_path: Path, urdf: str) -> KinematicModel:
+    path = tmp_path / "arm.urdf"
+    path.write_text(urdf)
+    params = {"urdf": str(path), "tool_frame": "l3", "task": "position"}
+    model: KinematicModel = load_plugin("baseloc.kinematic_models", "pinocchio", params)
+    return model
+
+
+def test_joint_named_like_its_link(tmp_path: Path) -> None:
+    robot = _urdf_model(tmp_path, _TWINS_URDF)
+    backend = _backend("coal", robot, Environment(obstacles=[]))
+    # stretched, only joined links overlap; folded back, l3 meets l1 and l0
+    q = np.array([[0.0, 0.0], [0.0, 3.0]])
+    assert backend.in_collision(q, BasePose(0.0, 0.0)).tolist() == [False, True]
+
+
+def test_joint_named_like_the_base_joint(tmp_path: Path) -> None:
+    robot = _urdf_model(tmp_path, _TWINS_URDF.replace('name="a"', 'name="baseloc_base"'))
+    with pytest.raises(ConfigError, match="rename the joint of the URDF so named"):
+        _backend("coal", robot, Environment(obstacles=[]))
+
+
 @needs_ur5_files
 def test_missing_robot_mesh_is_reported() -> None:
     desc = replace(_ur5_description(), package_dirs=("/nonexistent",))

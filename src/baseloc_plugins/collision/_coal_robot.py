@@ -1,16 +1,22 @@
 """The arm of a ``UrdfDescription`` as a Pinocchio model with its collision geometry.
 
-Self-collision pairs are every pair of collision geometries on different moving bodies
-(Pinocchio's ``addAllCollisionPairs``: geometries rigidly attached to each other are never
-paired), minus the link pairs the SRDF disables (``removeCollisionPairsFromXML``). Without
-an SRDF, pairs of geometries on adjacent bodies -- a body and its parent through one
-joint, links merged by fixed joints counting as one body -- are removed instead, as
-MoveIt's setup assistant marks adjacent links.
+Self-collision pairs are those the ``pinocchio`` kinematic model's ``geometry()`` checks:
+every pair of collision geometries but those on one rigid body, those on two links that a
+URDF joint connects (parent and child), and those on two links that a ``disable_collisions``
+entry of the SRDF names. A rigid body is a joint of ``joint_names`` with every link below it
+through fixed joints or joints off ``joint_names`` (which the backend holds still, as the
+kinematic model locks them), or the root link with the links so attached to it.
+
+Frame names are made unique: a URDF joint may share its child link's name (z1's
+``gripperStator``, so100's ``gripper``), and ``pinocchio.appendModel`` looks frames up by
+name alone, so such joint frames get the suffix of their frame type.
 """
 
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
+from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,9 +55,9 @@ def load_arm(desc: UrdfDescription, robot_name: str) -> Arm:
     Raises
     ------
     baseloc_core.errors.ConfigError
-        When Pinocchio cannot parse the URDF or the SRDF, a collision mesh cannot be
-        found, a joint of ``desc.joint_names`` is missing, or a joint is of a kind other
-        than revolute, continuous or prismatic (with limits).
+        When Pinocchio cannot parse the URDF, the SRDF is not valid XML, a collision
+        mesh cannot be found, a joint of ``desc.joint_names`` is missing, or a joint is of
+        a kind other than revolute, continuous or prismatic (with limits).
     """
     try:
         model = pin.buildModelFromXML(desc.urdf_xml)
@@ -76,23 +82,62 @@ def load_arm(desc: UrdfDescription, robot_name: str) -> Arm:
     for obj in geometry.geometryObjects:
         if isinstance(obj.geometry, coal.BVHModelBase):
             obj.geometry = collision_mesh(obj.geometry)
-    _add_self_pairs(model, geometry, desc.srdf_xml, robot_name)
+    for first, second in _self_pairs(model, geometry, desc, robot_name):
+        geometry.addCollisionPair(pin.CollisionPair(first, second))
+    _unique_frame_names(model)
     return Arm(model=model, geometry=geometry, extent_m=_extent(model, geometry, robot_name))
 
 
-def _add_self_pairs(model: Any, geometry: Any, srdf_xml: str | None, robot_name: str) -> None:
-    geometry.addAllCollisionPairs()
-    if srdf_xml is not None:
+def _self_pairs(
+    model: Any, geometry: Any, desc: UrdfDescription, robot_name: str
+) -> list[tuple[int, int]]:
+    """The self-collision pairs (see the module docstring), as geometry indices."""
+    moving = {model.getJointId(name) for name in desc.joint_names}
+    body = []
+    for obj in geometry.geometryObjects:
+        joint = int(obj.parentJoint)
+        while joint and joint not in moving:
+            joint = int(model.parents[joint])
+        body.append(joint)
+    links = [str(model.frames[obj.parentFrame].name) for obj in geometry.geometryObjects]
+    urdf = ET.fromstring(desc.urdf_xml)  # Pinocchio has parsed it already
+    joined = {
+        frozenset((str(parent.get("link")), str(child.get("link"))))
+        for joint in urdf.iter("joint")
+        if (parent := joint.find("parent")) is not None
+        and (child := joint.find("child")) is not None
+    }
+    disabled = set()
+    if desc.srdf_xml is not None:
         try:
-            pin.removeCollisionPairsFromXML(model, geometry, srdf_xml)
-        except (ValueError, RuntimeError) as err:
-            raise ConfigError(f"Pinocchio cannot read the SRDF of {robot_name}: {err}") from err
-        return
-    objects = geometry.geometryObjects
-    for pair in list(geometry.collisionPairs):
-        ja, jb = objects[pair.first].parentJoint, objects[pair.second].parentJoint
-        if model.parents[ja] == jb or model.parents[jb] == ja:
-            geometry.removeCollisionPair(pair)
+            srdf = ET.fromstring(desc.srdf_xml)
+        except ET.ParseError as err:
+            raise ConfigError(
+                f"The SRDF of {robot_name} is not valid XML ({err}); fix it or leave it out."
+            ) from err
+        for entry in srdf.iter("disable_collisions"):
+            disabled.add(frozenset((str(entry.get("link1")), str(entry.get("link2")))))
+    skipped = joined | disabled
+    return [
+        (a, b)
+        for a in range(len(links))
+        for b in range(a + 1, len(links))
+        if body[a] != body[b] and frozenset((links[a], links[b])) not in skipped
+    ]
+
+
+def _unique_frame_names(model: Any) -> None:
+    """Rename the frames that share a name with another, links (``BODY``) and the
+    universe excepted."""
+    counts = Counter(str(frame.name) for frame in model.frames)
+    for i in range(1, len(model.frames)):
+        frame = model.frames[i]
+        if counts[frame.name] > 1 and frame.type != pin.FrameType.BODY:
+            name = f"{frame.name}_{frame.type.name.lower()}"
+            while name in counts:
+                name += "_"
+            counts[name] = 1
+            frame.name = name
 
 
 def _extent(model: Any, geometry: Any, robot_name: str) -> float:

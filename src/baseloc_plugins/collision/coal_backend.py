@@ -17,9 +17,9 @@ below). Attached to the universe, at their world placements: the obstacles
 
 Collision pairs: every arm geometry against every obstacle and the floor; every arm
 geometry except those of the arm's root link (rigidly fixed to A, standing on the base)
-against the footprint; the self-collision pairs of ``_coal_robot`` (all pairs of
-geometries on different moving bodies minus the SRDF's ``disable_collisions``, or minus
-adjacent bodies when the model gives no SRDF).
+against the footprint; the self-collision pairs of ``_coal_robot`` (those of the
+``pinocchio`` kinematic model: every pair of geometries on different rigid bodies, but
+for links a URDF joint connects and the SRDF's ``disable_collisions``).
 
 Exactness
 ---------
@@ -215,9 +215,10 @@ class CoalBackend(CollisionBackend):
         ------
         baseloc_core.errors.ConfigError
             When the robot does not export URDF, its URDF, SRDF or meshes cannot be read,
-            a collision geometry of the URDF moves with none of the model's
-            ``link_frames``, or a mesh or point-cloud obstacle file is missing or
-            unreadable (naming the obstacle and the file).
+            a joint of its URDF has the name of the backend's base joint, a collision
+            geometry of the URDF moves with none of the model's ``link_frames``, or a mesh
+            or point-cloud obstacle file is missing or unreadable (naming the obstacle and
+            the file).
         """
         if not robot.tags().exports_urdf:
             raise ConfigError(
@@ -247,9 +248,17 @@ class CoalBackend(CollisionBackend):
         mount_frame = base.addFrame(
             pin.Frame(_MOUNT_FRAME, planar, planar_frame, pin.SE3(mount), pin.FrameType.OP_FRAME)
         )
-        model, geometry = pin.appendModel(
-            base, arm.model, pin.GeometryModel(), arm.geometry, mount_frame, pin.SE3.Identity()
-        )
+        try:
+            model, geometry = pin.appendModel(
+                base, arm.model, pin.GeometryModel(), arm.geometry, mount_frame, pin.SE3.Identity()
+            )
+        except ValueError as err:  # a joint named like the base joint
+            reason = str(err).rstrip(".")
+            raise ConfigError(
+                f"The coal collision backend cannot attach the {robot.name} URDF to the mobile "
+                f"base ({reason}); the backend's own joint is named '{_BASE_JOINT}': rename "
+                f"the joint of the URDF so named."
+            ) from err
         arm_objects = arm.geometry.geometryObjects
         arm_ids = [geometry.getGeometryId(obj.name) for obj in arm_objects]
         standing = np.array([obj.parentJoint == 0 for obj in arm_objects], dtype=bool)
