@@ -66,6 +66,7 @@ def load_arm(desc: UrdfDescription, robot_name: str) -> Arm:
             desc.urdf_xml,
             pin.GeometryType.COLLISION,
             package_dirs=list(desc.package_dirs),
+            mesh_loader=coal.MeshLoader(coal.BV_OBB),
         )
     except (ValueError, RuntimeError, OSError) as err:
         raise ConfigError(

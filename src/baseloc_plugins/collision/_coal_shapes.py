@@ -76,7 +76,7 @@ def obstacle_geometries(environment: Environment) -> list[PlacedGeometry]:
         When a mesh or point-cloud file is missing, unreadable or empty; the message names
         the obstacle (``environment.obstacle_label``) and the file.
     """
-    loader = coal.MeshLoader()
+    loader = coal.MeshLoader(coal.BV_OBB)
     out = []
     for i, ob in enumerate(environment.obstacles):
         label = environment.obstacle_label(i)
@@ -144,10 +144,12 @@ def _assimp_reason(err: ValueError) -> str:
 
 def collision_mesh(mesh: Any) -> Any:
     """``mesh``'s triangles in an OBB hierarchy (``coal.BVHModelOBB``) whose local bounding
-    box has volume.
+    box has volume: ``mesh`` itself when it is one (as ``coal.MeshLoader(coal.BV_OBB)``
+    loads them), else a copy.
 
     Coal answers collision queries against an OBB hierarchy faster than against the
-    OBBRSS one its loaders build (a fifth faster on the UR5 benchmark), with the same
+    OBBRSS one its loaders build by default (a fifth faster on the UR5 benchmark; loading
+    straight into OBB also skips building the OBBRSS and copying), with the same
     triangles, so the same answers; the RSS half serves distance queries, which Coal does
     not answer for OBB hierarchies and the backend does not ask. Every mesh of a
     world must share the hierarchy kind: Coal collides two meshes of one kind only.
@@ -159,6 +161,8 @@ def collision_mesh(mesh: Any) -> Any:
     low = np.asarray(mesh.aabb_local.min_, dtype=float)
     high = np.asarray(mesh.aabb_local.max_, dtype=float)
     flat = high - low <= 0.0
+    if isinstance(mesh, coal.BVHModelOBB) and not flat.any():
+        return mesh
     vertices = np.asarray(mesh.vertices(), dtype=float)
     if flat.any():
         vertices = np.vstack([vertices, high + np.where(flat, _PAD_M, 0.0)])
