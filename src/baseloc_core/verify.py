@@ -1,11 +1,11 @@
 """Checking a plan after the fact, with the scenario's own models.
 
 Every stage's joint path must reproduce its path points by forward kinematics, be free of
-collisions, stay within the limits of every joint with stops (all but continuous joints) and move by no more than the continuity bound
-between consecutive cells. When the plan went through the motion check, its dense samples
-must also reproduce the path at their arc lengths, be collision-free and move by no more
-than the jump bound between samples. The result goes into ``plan.json`` so that a plan
-never claims coverage that was not checked.
+collisions, stay within the limits of every joint with stops (all but continuous joints)
+and move by no more than the continuity bound between consecutive cells. When the plan
+went through the motion check, its dense samples must also reproduce the path at their arc
+lengths, be collision-free and move by no more than the jump bound between samples. The
+result goes into ``plan.json`` so that a plan never claims coverage that was not checked.
 """
 
 from __future__ import annotations

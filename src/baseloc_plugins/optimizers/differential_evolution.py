@@ -40,7 +40,9 @@ class DifferentialEvolution(StageOptimizer):
 
         popsize: int = Field(8, ge=4, description="Population size per dimension (count).")
         mutation: float = Field(0.7, gt=0, lt=2, description="Differential weight F (unitless).")
-        recombination: float = Field(0.8, ge=0, le=1, description="Crossover probability (unitless, 0 to 1).")
+        recombination: float = Field(
+            0.8, ge=0, le=1, description="Crossover probability (unitless, 0 to 1)."
+        )
         tol: float = Field(1e-3, ge=0, description="Relative convergence tolerance (unitless).")
 
     params: Params
