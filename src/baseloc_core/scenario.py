@@ -148,6 +148,14 @@ class Run:
         solver = StageSolver(
             evaluator, optimizer, path, settings, floor.bounds() if floor is not None else None
         )
+        if scenario.capability.motion_check:
+            solver.motion = MotionChecker(
+                robot,
+                collision,
+                path,
+                cells,
+                MotionSettings(max_step_rad=scenario.capability.motion_step_rad),
+            )
         return cls(
             scenario,
             robot,

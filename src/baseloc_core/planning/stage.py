@@ -20,7 +20,8 @@ from numpy.typing import NDArray
 
 from baseloc_core.capability import CapabilityEvaluator, SegmentValue, unwrap_path
 from baseloc_core.interfaces import StageOptimizer
-from baseloc_core.types import BasePose, CapabilityMap, FloatArray, IntArray, TaskPath
+from baseloc_core.motion import MotionChecker
+from baseloc_core.types import BasePose, CapabilityMap, FloatArray, IntArray, Stage, TaskPath
 
 
 @dataclass(frozen=True)
@@ -160,6 +161,8 @@ class StageSolver:
         self.floor_bounds = floor_bounds
         self.reach_h = self._horizontal_reach()
         self._weights = (settings.penalty, settings.reach_weight)
+        self.motion: MotionChecker | None = None
+        """When set, every stage problem's answer is cut to what its motion check verifies."""
 
     # ------------------------------------------------------------------ geometry
     def _horizontal_reach(self) -> float:
@@ -310,6 +313,65 @@ class StageSolver:
             nodes = cmap.follow(value.first_cell - off, value.node, value.last_cell - off)
             rel = np.arange(value.first_cell, value.last_cell + 1) - off
             q = unwrap_path(cmap.q[rel, nodes], self.evaluator.wraps)
+            if self.motion is not None:
+                value, nodes, q = self._motion_checked(job, p, base, value, nodes, q)
         return StageOutcome(
             base, p, value, res.n_evals, res.status.value, nodes, q, cmap.cell_status.copy()
         )
+
+    def _motion_checked(
+        self,
+        job: StageJob,
+        p: int,
+        base: BasePose,
+        value: SegmentValue,
+        nodes: IntArray,
+        q: FloatArray,
+    ) -> tuple[SegmentValue, IntArray, FloatArray]:
+        """The chosen chain cut to what the motion check verifies between its cell points,
+        so that the next stage starts where this one really ends (``output_state`` becomes
+        the verified end) and the stage's return counts only the cells kept."""
+        assert self.motion is not None
+        cells = self.cells
+        span = np.arange(value.first_cell, value.last_cell + 1)
+        stage = Stage(
+            index=0,
+            base=base,
+            t_start=float(cells.t_lo[value.first_cell]),
+            t_end=float(cells.t_hi[value.last_cell]),
+            cells=span,
+            branch=nodes,
+            joint_path=q,
+            volume=float(cells.volumes[span].sum()),
+        )
+        m = self.motion.track(stage)
+        if m.t_start <= stage.t_start + 1e-12 and m.t_end >= stage.t_end - 1e-12:
+            return value, nodes, q
+        t_ref = cells.t_ref[span]
+        keep = (t_ref >= m.t_start - 1e-12) & (t_ref <= m.t_end + 1e-12)
+        if not keep.any():
+            empty = replace(value, first_cell=-1, last_cell=-1, stage_return=0.0)
+            return empty, nodes[:0], q[:0]
+        a = job.start_cells[p]
+        lost = span[~keep]
+        in_segment = lost[(lost >= a) & (lost <= job.end_cell)]
+        lost_volume = float(cells.volumes[in_segment].sum())
+        start_included = value.start_included and bool(keep[span == a].all())
+        penalty, reach_weight = self._weights
+        objective = (
+            value.objective
+            - lost_volume
+            - (penalty if value.start_included and not start_included else 0.0)
+            - reach_weight * max(value.output_state - m.t_end, 0.0)
+        )
+        kept = span[keep]
+        checked = SegmentValue(
+            objective=objective,
+            stage_return=value.stage_return - lost_volume,
+            output_state=min(value.output_state, m.t_end),
+            start_included=start_included,
+            first_cell=int(kept[0]),
+            last_cell=int(kept[-1]),
+            node=int(nodes[keep][0]),
+        )
+        return checked, nodes[keep], q[keep]
