@@ -18,6 +18,8 @@ from baseloc_core.types import IKTargets, NodeStatus, Plan, invert_transform
 
 from .conftest import ROOT
 
+_PROBE: dict[str, Any] = {}
+
 
 @pytest.fixture(scope="module")
 def paper() -> tuple[Run, Plan]:
@@ -97,6 +99,7 @@ def test_collision_between_cell_points_cuts_the_stage(paper: tuple[Run, Plan]) -
     env["obstacles"].append(
         {"kind": "sphere", "name": "probe", "center": centre.tolist(), "radius": radius}
     )
+    _PROBE["env"] = env
     collision = load_plugin("baseloc.collision_backends", "primitives", {})
     collision.prepare(run.robot, run.scenario.robot.footprint, Environment.model_validate(env))
     # what the planner checks, one pose per cell, is still free ...
@@ -180,3 +183,18 @@ def test_joints_with_stops_are_shifted_by_whole_turns_into_their_limits() -> Non
     shift = checker._turns(long, np.array([True, True, True, False]))
     assert shift[0] == 0.0
     assert checker.within_limits(long + shift).tolist() == [True, True, True, False]
+
+
+def test_planner_avoids_a_collision_between_cell_points(paper: tuple[Run, Plan]) -> None:
+    """With the motion check inside the DP, the ball of the test above is planned around:
+    every stage's motion is free of it, and the plan is complete."""
+    if "env" not in _PROBE:
+        test_collision_between_cell_points_cuts_the_stage(paper)
+    sc = load_builtin()
+    sc = sc.model_copy(update={"environment": Environment.model_validate(_PROBE["env"])})
+    run = Run.build(sc)
+    plan = run.plan()
+    assert plan.complete, [(g.t_start, g.t_end, g.detail) for g in plan.gaps]
+    for st in plan.stages:
+        assert st.motion_q is not None
+        assert not run.collision.in_collision(st.motion_q, st.base).any()

@@ -112,17 +112,18 @@ def plan_dp(
         eligible = [(s, ps) for s, ps in eligible if ps]
         if not eligible:
             break
-        a_lo = min(cells.cell_at(p[1]) for _, ps in eligible for p in ps)
+        a_lo = min(solver.start_cell(p[1]) for _, ps in eligible for p in ps)
         t0 = time.perf_counter()
         screened = solver.screen(a_lo, max(cells.cell_at(s) for s, _ in eligible))
         screening_time += time.perf_counter() - t0
         n_evals += len(screened)
         jobs = [
             solver.job(
-                [(cells.cell_at(p[1]), p[2]) for p in ps],
+                [(solver.start_cell(p[1]), p[2]) for p in ps],
                 cells.cell_at(s),
                 screened,
                 settings.n_starts,
+                start_t=[p[1] for p in ps],
             )
             for s, ps in eligible
         ]

@@ -37,12 +37,12 @@ def plan_greedy(
     n_evals = 0
     for stage in range(1, max_stages + 1):
         s_t = min(a_t + stride, length)
-        a, s = cells.cell_at(a_t), cells.cell_at(s_t)
+        a, s = solver.start_cell(a_t), cells.cell_at(s_t)
         screened = solver.screen(a, s)
         n_evals += len(screened)
         # rank and search on the segment to the path's end: the farthest reach wins
         far = len(cells) - 1
-        job = solver.job([(a, 0.0)], s, screened, n_starts)
+        job = solver.job([(a, 0.0)], s, screened, n_starts, start_t=[a_t])
         job = replace(job, end_cell=max(s, min(far, job.range_stop - 1)))
         (out,) = run_jobs([job])
         n_evals += out.n_evals

@@ -82,6 +82,10 @@ class StageJob:
         Start points, best first.
     seed:
         Optimizer seed.
+    start_t:
+        Arc length (m) where each predecessor really ends (its verified output state);
+        the motion check requires the stage's verified motion to start there or before.
+        Empty: the start of the cell ``start_cells[p]``.
     """
 
     start_cells: tuple[int, ...]
@@ -92,6 +96,7 @@ class StageJob:
     bounds: FloatArray
     x0: tuple[FloatArray, ...]
     seed: int
+    start_t: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -182,6 +187,20 @@ class StageSolver:
             return np.array([base.x, base.y, base.yaw])
         return np.array([base.x, base.y])
 
+    def start_cell(self, t: float) -> int:
+        """The cell a segment that must start at arc length ``t`` begins with.
+
+        Without the motion check, the cell holding ``t`` (cells meet at their edges). With
+        it, the last cell whose representative point lies at or before ``t``: the stage
+        then has to reach a checked point no later than where its predecessor's verified
+        motion ends, so the two motions overlap instead of missing each other by the
+        fraction of a cell that lies between ``t`` and the next cell point.
+        """
+        if self.motion is None:
+            return self.cells.cell_at(t)
+        tol = 1e-9 * max(self.cells.path_length, 1.0)
+        return max(0, int(np.searchsorted(self.cells.t_ref, t + tol, side="right")) - 1)
+
     def eval_range(self, a: int, s: int) -> tuple[int, int]:
         """Cells to evaluate for segment ``a..s``: from a to beyond s by the arm's span."""
         t_far = float(self.cells.t_hi[s]) + 2.0 * self.evaluator.reach
@@ -245,6 +264,7 @@ class StageSolver:
         s: int,
         screened: list[tuple[BasePose, CapabilityMap]],
         n_starts: int,
+        start_t: list[float] | None = None,
     ) -> StageJob:
         """The stage problem of state ``s`` with predecessors ``starts`` ((a, f) pairs), with
         start points ranked from ``screened``, evaluated over the screening's cells (every
@@ -266,6 +286,7 @@ class StageSolver:
             bounds,
             (),
             self.settings.seed,
+            tuple(start_t) if start_t is not None else (),
         )
         scored = []
         for order, (base, cmap) in enumerate(screened):
@@ -356,7 +377,10 @@ class StageSolver:
         lost = span[~keep]
         in_segment = lost[(lost >= a) & (lost <= job.end_cell)]
         lost_volume = float(cells.volumes[in_segment].sum())
-        start_included = value.start_included and bool(keep[span == a].all())
+        resume = job.start_t[p] if job.start_t else float(cells.t_lo[a])
+        start_included = (
+            value.start_included and bool(keep[span == a].all()) and m.t_start <= resume + 1e-9
+        )
         penalty, reach_weight = self._weights
         objective = (
             value.objective
