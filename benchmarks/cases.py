@@ -31,6 +31,23 @@ class EvaluationCase:
     obstacles: int
 
 
+def base_walk(start: BasePose, count: int, seed: int = 0) -> list[BasePose]:
+    """``count`` bases one after the other, as a local search visits them: each a step of
+    1 to 2 cm in a new direction from the previous one (yaw fixed), turned back towards
+    ``start`` when it would leave the 5 cm disc around it, so the scene stays comparable.
+    Every base is new (no evaluator cache can answer) and deterministic (``seed``)."""
+    rng = np.random.default_rng(seed)
+    x, y, out = start.x, start.y, []
+    for _ in range(count):
+        step, angle = rng.uniform(0.01, 0.02), rng.uniform(0.0, 2.0 * math.pi)
+        dx, dy = step * math.cos(angle), step * math.sin(angle)
+        if math.hypot(x + dx - start.x, y + dy - start.y) > 0.05:
+            dx, dy = -dx, -dy
+        x, y = x + dx, y + dy
+        out.append(BasePose(x, y, start.yaw))
+    return out
+
+
 def _encode(points: np.ndarray, cell: float, rotations: np.ndarray | None = None) -> Any:
     enc = load_plugin("baseloc.space_encoders", "octree", {"cell_size_m": cell})
     return enc.encode(TaskPath(points=points, rotations=rotations))
@@ -203,10 +220,10 @@ def corridor_scenario(length_m: float) -> dict[str, Any]:
     }
 
 
-def ur5_pinocchio_loop(case: EvaluationCase) -> None:
-    """The work of one ``case.fast`` evaluation at ``case.base``, the way a user would
-    write it without baseloc's batching: a Python loop over cells, starts and
-    configurations, each step one plain Pinocchio call.
+def ur5_pinocchio_loop(case: EvaluationCase, base: BasePose | None = None) -> None:
+    """The work of one ``case.fast`` evaluation at ``base`` (default ``case.base``), the
+    way a user would write it without baseloc's batching: a Python loop over cells,
+    starts and configurations, each step one plain Pinocchio call.
 
     Per cell within ``reach_m`` of the arm base: damped least squares (the fast path's
     Levenberg-Marquardt: damping, budgets, trust region, stopping tolerance, 1e-9 check,
@@ -218,12 +235,15 @@ def ur5_pinocchio_loop(case: EvaluationCase) -> None:
     the same pairs); the sign of ``det J``; the greedy linking of consecutive cells. The
     base's footprint test is left out: the loop always does the whole work.
     """
-    pinocchio_loop_map(case)
+    pinocchio_loop_map(case, base)
 
 
-def pinocchio_loop_map(case: EvaluationCase) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``ur5_pinocchio_loop``'s result: solutions ``(c, k, dof)`` (NaN where none), free
-    flags ``(c, k)`` and links ``(c - 1, k)`` (the next cell's node, -1 where none)."""
+def pinocchio_loop_map(
+    case: EvaluationCase, base: BasePose | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``ur5_pinocchio_loop``'s result at ``base`` (default ``case.base``): solutions
+    ``(c, k, dof)`` (NaN where none), free flags ``(c, k)`` and links ``(c - 1, k)`` (the
+    next cell's node, -1 where none)."""
     import pinocchio as pin
 
     from baseloc_core.capability import joint_step
@@ -244,7 +264,8 @@ def pinocchio_loop_map(case: EvaluationCase) -> tuple[np.ndarray, np.ndarray, np
     wraps, k, dof = ev.wraps, ev.k, ev.dof
     solver = robot._solver
     n = case.n_cells
-    pts, rots = ev.targets_in_arm_frame(case.base, 0, n)
+    base = case.base if base is None else base
+    pts, rots = ev.targets_in_arm_frame(base, 0, n)
     assert rots is not None
     seeds = ev._seeds
 
@@ -330,7 +351,7 @@ def pinocchio_loop_map(case: EvaluationCase) -> tuple[np.ndarray, np.ndarray, np
                 add(found, solve(start, i, branches._STARTS))
         for j, sol in enumerate(found):
             q[i, j] = sol
-            qw = CoalBackend._configurations(world, sol[None], case.base)[:, 0]
+            qw = CoalBackend._configurations(world, sol[None], base)[:, 0]
             hit = pin.computeCollisions(world.model, world_data, geometry, geometry_data, qw, True)
             free[i, j] = not hit
             sign[i, j] = int(np.sign(np.linalg.det(jacobian(sol))))

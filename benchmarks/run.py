@@ -1,18 +1,23 @@
 """The baseloc benchmark suite: ``make bench`` (or ``python benchmarks/run.py``).
 
 Writes ``benchmarks/results/results.json`` and ``results.md`` and refreshes the table in
-``docs/performance.md``. Every timing is the median of repeated runs on one core
+``docs/performance.md``. Every timing is a median of repeated runs on one core
 (``OMP_NUM_THREADS=1``, ``OPENBLAS_NUM_THREADS=1`` are set before numpy loads). Cases:
 
-1. time per candidate-base evaluation, fast evaluator vs the plain reference evaluator in
-   the same process, and their ratio: analytic_3r + primitives (1,000 cells x 4 branches x
-   10 boxes) and pinocchio UR5 in pose mode + coal meshes (1,000 cells x 8 branches x 10
-   boxes), plus the UR5 against a per-cell loop of plain Pinocchio calls;
-2. ``baseloc run`` on the paper scenario, end to end as a process (start-up included);
+1. time per candidate-base evaluation as a search sees it: a walk of new bases 1 to 2 cm
+   apart (``cases.base_walk``), seeded by the base before; fast evaluator vs the plain
+   reference evaluator in the same process, their ratio and the peak memory of one
+   evaluation: analytic_3r + primitives (1,000 cells x 4 branches x 10 boxes) and
+   pinocchio UR5 in pose mode + coal meshes (1,000 cells x 8 branches x 10 boxes), plus
+   the UR5 against a per-cell loop of plain Pinocchio calls; the same base evaluated
+   again (seeded with its own solutions, a best case) as an extra row;
+2. ``baseloc run`` on the paper scenario and on the two examples, end to end as a process
+   (start-up included), and the paper scenario planned with the reference evaluator;
 3. scaling: whole-plan time and peak memory over corridor paths of 25, 50, 100 and 200 m
    with the same clutter density, and the log-log slopes.
 
-``--quick`` runs fewer repetitions and only the 25 and 50 m paths (a smoke test).
+``--quick`` runs fewer repetitions, only the 25 and 50 m paths and no reference plan (a
+smoke test).
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import functools
+import itertools
 import json
 import platform
 import statistics
@@ -49,64 +56,178 @@ TARGETS = {
 }
 
 
+EXAMPLES = ("examples/ur5_workbench_seam.yaml", "examples/panda_bench_seam.yaml")
+
+
 def _median_time(fn: Any, repeat: int) -> float:
+    """Median CPU time of ``repeat`` calls of ``fn``, seconds (the process's own time: the
+    evaluation is single-threaded, so this is its time on one core, whatever else the
+    machine runs)."""
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
     return statistics.median(times)
 
 
-def bench_evaluation(case_name: str, repeat: int, ref_repeat: int) -> dict[str, Any]:
+def _counts(cmap: Any) -> tuple[int, int]:
+    return int(np.isfinite(cmap.q[..., 0]).sum()), int(cmap.free.sum())
+
+
+def _peak_mb(fn: Any) -> float:
+    """What tracemalloc sees allocated at the peak of one call of ``fn``, above what was
+    allocated before it, MB."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        tracemalloc.reset_peak()
+        fn()
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    return (peak - before) / 2**20
+
+
+def bench_evaluation(
+    case_name: str, walk: int, repeat: int, ref_repeat: int, loop_repeat: int = 1
+) -> dict[str, Any]:
+    """Time the fast evaluator as a search uses it: at ``walk`` bases of ``base_walk``, each
+    new (the evaluator's cache cannot answer) and seeded, for models that take seeds, by
+    the solutions at the base before. Also: the same base ``repeat`` times (seeded with
+    its own solutions, a best case), the reference evaluator and (UR5) the per-cell loop of
+    Pinocchio calls at bases of the walk, and the peak memory of one evaluation."""
     from benchmarks import cases
 
     case = getattr(cases, case_name)()
-    fast, ref, base = case.fast, case.reference, case.base
-    n = case.n_cells
-    cmap = fast._evaluate(base, 0, n)  # warm up, and the numbers of the scene
-    fast_s = _median_time(lambda: fast._evaluate(base, 0, n), repeat)
-    ref_s = _median_time(lambda: ref.evaluate(base, 0, n), ref_repeat)
-    valid = int(np.isfinite(cmap.q[..., 0]).sum())
+    fast, ref, n = case.fast, case.reference, case.n_cells
+    bases = cases.base_walk(case.base, walk + max(ref_repeat, loop_repeat) + 2)
+    same_map = fast._evaluate(case.base, 0, n)  # a search's first evaluation, and seeds
+    same_s = _median_time(lambda: fast._evaluate(case.base, 0, n), repeat)
+    cpu, wall, counts = [], [], []
+    for base in bases[:walk]:
+        t0, c0 = time.perf_counter(), time.process_time()
+        cmap = fast.evaluate(base, 0, n)
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - t0)
+        counts.append(_counts(cmap))
+    assert fast.n_evaluations == walk + repeat + 1, "a walk base was answered by the cache"
+    peak = _peak_mb(lambda: fast.evaluate(bases[walk], 0, n))
+    fast_s = statistics.median(cpu)
+    rest = bases[walk + 1 :]
+    ref_s = statistics.median(
+        [_median_time(lambda b=b: ref.evaluate(b, 0, n), 1) for b in rest[:ref_repeat]]
+    )
+    valid, free = (int(statistics.median(c)) for c in zip(*counts, strict=True))
+    same_valid, same_free = _counts(same_map)
     out = {
         "case": case.name,
         "cells": n,
         "branch_slots": case.branches,
-        "valid_solutions": valid,
-        "free_solutions": int(cmap.free.sum()),
         "obstacles": case.obstacles,
+        "walk": {
+            "evaluations": walk,
+            "step_m": [0.01, 0.02],
+            "within_m": 0.05,
+            "cpu_ms": [1e3 * t for t in cpu],
+        },
+        "valid_solutions": valid,
+        "free_solutions": free,
         "fast_ms": 1e3 * fast_s,
+        "fast_wall_ms": 1e3 * statistics.median(wall),
         "reference_ms": 1e3 * ref_s,
         "ratio": ref_s / fast_s,
+        "peak_memory_mb": peak,
+        "same_base": {
+            "valid_solutions": same_valid,
+            "free_solutions": same_free,
+            "fast_ms": 1e3 * same_s,
+        },
     }
     loop = getattr(cases, case_name.replace("_case", "_pinocchio_loop"), None)
     if loop is not None:
-        loop_s = _median_time(lambda: loop(case), max(1, ref_repeat))
+        times = []
+        for before, base in itertools.pairwise(rest[: loop_repeat + 1]):
+            fast._evaluate(before, 0, n)  # the seeds the fast path would have
+            times.append(_median_time(lambda b=base: loop(case, b), 1))
+        loop_s = statistics.median(times)
         out["pinocchio_loop_ms"] = 1e3 * loop_s
         out["ratio_vs_pinocchio_loop"] = loop_s / fast_s
     return out
 
 
-def bench_paper_run(repeat: int) -> dict[str, Any]:
+def bench_plan_run(scenario: str | None, repeat: int) -> dict[str, Any]:
+    """``baseloc run [scenario] --quiet --out DIR`` as a process, ``repeat`` times: wall
+    time and CPU time (the process's own, start-up and figures included), and what it
+    planned. ``scenario`` ``None`` is the built-in paper scenario."""
+    import resource
+
     exe = Path(sys.executable).with_name("baseloc")
-    times = []
+    args = [] if scenario is None else [str(ROOT / scenario)]
+    wall, cpu = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(repeat):
+            used = resource.getrusage(resource.RUSAGE_CHILDREN)
             t0 = time.perf_counter()
             subprocess.run(
-                [str(exe), "run", "--quiet", "--out", f"{tmp}/run{i}"],
+                [str(exe), "run", *args, "--quiet", "--out", f"{tmp}/run{i}"],
                 check=True,
                 capture_output=True,
             )
-            times.append(time.perf_counter() - t0)
+            wall.append(time.perf_counter() - t0)
+            now = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu.append(now.ru_utime + now.ru_stime - used.ru_utime - used.ru_stime)
         plan = json.loads(Path(f"{tmp}/run0/plan.json").read_text())
+    phases = plan["statistics"].get("wall_time_s", {})
     return {
-        "command": "baseloc run --quiet --out DIR (figures included)",
-        "median_s": statistics.median(times),
-        "runs_s": times,
+        "command": " ".join(
+            ["baseloc run", *([scenario] if scenario else []), "--quiet --out DIR"]
+        ),
+        "scenario": plan["scenario"],
+        "median_s": statistics.median(wall),
+        "runs_s": wall,
+        "median_cpu_s": statistics.median(cpu),
+        "runs_cpu_s": cpu,
         "stops": len(plan["stages"]),
         "complete": plan["complete"],
+        "verified": bool(plan.get("verification", {}).get("ok", False)),
+        "cost_evaluations": plan["statistics"]["cost_evaluations"],
+        "cells": plan["statistics"]["cells"],
+        "phases_wall_s": phases,
     }
+
+
+def paper_reference_plan() -> dict[str, Any]:
+    """The paper scenario planned in this process twice: with its fast evaluator and with
+    the plain ``ReferenceCapabilityEvaluator`` computing every capability map (behind the
+    same map cache, so both compute the same maps and the ratio is that of the
+    evaluators). CPU times of ``Run.plan`` without the motion check (which uses no
+    capability map), and whether both plans are the same."""
+    from baseloc_core.capability import ReferenceCapabilityEvaluator
+    from baseloc_core.scenario import Run, load_builtin
+
+    out: dict[str, Any] = {}
+    plans = {}
+    scenario = load_builtin()
+    no_motion = scenario.capability.model_copy(update={"motion_check": False})
+    scenario = scenario.model_copy(update={"capability": no_motion})
+    for kind in ("fast", "reference"):
+        run = Run.build(scenario)
+        if kind == "reference":  # the reference's loops on the same evaluator's set-up
+            ev = run.evaluator
+            ev._evaluate = functools.partial(  # type: ignore[method-assign]
+                ReferenceCapabilityEvaluator.evaluate, ev
+            )
+        c0 = time.process_time()
+        plan = run.plan()
+        out[f"{kind}_cpu_s"] = time.process_time() - c0
+        out[f"{kind}_maps"] = run.evaluator.n_evaluations
+        plans[kind] = [(s.base.as_tuple(), s.t_start, s.t_end) for s in plan.stages]
+    out["ratio"] = out["reference_cpu_s"] / out["fast_cpu_s"]
+    out["same_plan"] = plans["fast"] == plans["reference"]
+    return out
 
 
 def scaling_worker(length: float, memory: bool) -> dict[str, Any]:
@@ -188,31 +309,78 @@ def markdown(results: dict[str, Any]) -> str:
         f"Measured {results['date']} on {results['machine']} (one thread), "
         f"`python benchmarks/run.py`{' --quick' if results['quick'] else ''}.",
         "",
-        "| case | cells | solutions (valid / free) | obstacles | fast (ms) | reference (ms) "
-        "| ratio | target |",
-        "|---|---|---|---|---|---|---|---|",
+        "| case | bases | cells | solutions (valid / free) | obstacles | fast (ms) "
+        "| reference (ms) | ratio | peak memory (MB) | target |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for key, tgt in (("analytic", "≤ 5 ms, ≥ 100x"), ("ur5", "≤ 100 ms, ≥ 15x")):
         if key not in ev:
             continue
-        e = ev[key]
+        e, same = ev[key], ev[key]["same_base"]
+        walk = f"walk of {e['walk']['evaluations']}, 1–2 cm steps"
         lines.append(
-            f"| {e['case']} | {e['cells']} | {e['valid_solutions']} / {e['free_solutions']} "
-            f"| {e['obstacles']} | {e['fast_ms']:.2f} | {e['reference_ms']:.1f} "
-            f"| {e['ratio']:.0f}x | {tgt} |"
+            f"| {e['case']} | {walk} | {e['cells']} "
+            f"| {e['valid_solutions']} / {e['free_solutions']} | {e['obstacles']} "
+            f"| **{e['fast_ms']:.2f}** | {e['reference_ms']:.1f} | {e['ratio']:.0f}x "
+            f"| {e['peak_memory_mb']:.1f} | {tgt} |"
         )
         if "pinocchio_loop_ms" in e:
             lines.append(
-                f"| ... vs a per-cell loop of Pinocchio calls | | | | {e['fast_ms']:.2f} "
-                f"| {e['pinocchio_loop_ms']:.1f} | {e['ratio_vs_pinocchio_loop']:.0f}x "
+                f"| ... vs a per-cell loop of Pinocchio calls | walk | | | | {e['fast_ms']:.2f} "
+                f"| {e['pinocchio_loop_ms']:.1f} | {e['ratio_vs_pinocchio_loop']:.0f}x | "
                 f"| ≥ 15x |"
             )
+        lines.append(
+            f"| ... the same base again (seeded with its own solutions: a best case) "
+            f"| same base | | {same['valid_solutions']} / {same['free_solutions']} | "
+            f"| {same['fast_ms']:.2f} | | | | |"
+        )
+    lines += [
+        "",
+        "Fast and reference times are CPU time of the process per evaluation (single "
+        "threaded, so time on one core), medians over the bases; each base of the walk is "
+        "new, so the evaluator's cache cannot answer and the UR5's seeds are the solutions "
+        "at the base before, as in a search. The reference and the Pinocchio loop run at "
+        "bases of the same walk. Solutions are medians over the walk. Peak memory: what "
+        "tracemalloc sees allocated during one evaluation at a new base.",
+    ]
+    runs = results.get("example_runs", [])
+    if runs:
+        lines += [
+            "",
+            "| `baseloc run` | cells | stops | complete, verified | cost evaluations "
+            "| CPU time (s) | wall time (s) |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in runs:
+            lines.append(
+                f"| {r['scenario']} | {r['cells']} | {r['stops']} "
+                f"| {'yes' if r['complete'] else 'no'}, {'yes' if r['verified'] else 'no'} "
+                f"| {r['cost_evaluations']} | {r['median_cpu_s']:.1f} | {r['median_s']:.1f} |"
+            )
+        lines += [
+            "",
+            f"Each a process (start-up, motion check, verification and figures included), "
+            f"median of {len(runs[0]['runs_s'])}; CPU time is the process's own.",
+        ]
+    ref = results.get("paper_reference")
+    if ref:
+        lines += [
+            "",
+            f"Paper scenario planned with the plain `ReferenceCapabilityEvaluator` computing "
+            f"every capability map (same maps: {ref['reference_maps']}, same plan: "
+            f"{'yes' if ref['same_plan'] else 'no'}): **{ref['reference_cpu_s']:.1f} s** "
+            f"against {ref['fast_cpu_s']:.2f} s with the fast evaluator, "
+            f"**{ref['ratio']:.0f}x** (CPU time of `Run.plan` in one process, motion check "
+            f"off; the DP and searches around the maps count in both).",
+        ]
     run = results["paper_run"]
     lines += [
         "",
         f"`baseloc run` (paper scenario, process start-up and figures included): "
-        f"**{run['median_s']:.2f} s** median of {len(run['runs_s'])} (target ≤ 3 s); "
-        f"{run['stops']} stops, complete: {run['complete']}.",
+        f"**{run['median_s']:.2f} s** median of {len(run['runs_s'])} (target ≤ 3 s; CPU "
+        f"time {run['median_cpu_s']:.2f} s); {run['stops']} stops, complete: "
+        f"{run['complete']}.",
         "",
         "| path length (m) | cells | stops | cost evaluations | plan CPU time (s) "
         "| plan wall time (s) | peak memory while planning (MB) |",
@@ -272,15 +440,26 @@ def main() -> int:
     }
     print("evaluation: analytic_3r + primitives", file=sys.stderr)
     results["evaluation"] = {
-        "analytic": bench_evaluation("analytic_case", 5 if quick else 31, 1 if quick else 3)
+        "analytic": bench_evaluation(
+            "analytic_case", walk=9 if quick else 31, repeat=5 if quick else 31, ref_repeat=3
+        )
     }
     from benchmarks import cases
 
     if hasattr(cases, "ur5_case"):
         print("evaluation: pinocchio UR5 + coal", file=sys.stderr)
-        results["evaluation"]["ur5"] = bench_evaluation("ur5_case", 3 if quick else 11, 1)
+        results["evaluation"]["ur5"] = bench_evaluation(
+            "ur5_case", walk=5 if quick else 31, repeat=3 if quick else 11, ref_repeat=1
+        )
     print("baseloc run: paper scenario", file=sys.stderr)
-    results["paper_run"] = bench_paper_run(2 if quick else 5)
+    results["paper_run"] = bench_plan_run(None, 2 if quick else 5)
+    results["example_runs"] = []
+    for example in EXAMPLES:
+        print(f"baseloc run: {example}", file=sys.stderr)
+        results["example_runs"].append(bench_plan_run(example, 1 if quick else 3))
+    if not quick:
+        print("paper scenario planned with the reference evaluator", file=sys.stderr)
+        results["paper_reference"] = paper_reference_plan()
     lengths = [25.0, 50.0] if quick else [25.0, 50.0, 100.0, 200.0]
     print(f"scaling over {lengths} m", file=sys.stderr)
     results["scaling_repeats"] = 1 if quick else 5
