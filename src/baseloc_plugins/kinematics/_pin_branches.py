@@ -57,20 +57,31 @@ multi-starts every target.
 Path-ordered targets with seeds (finite sets, the warm case)
 ------------------------------------------------------------
 The seeds are taken as the complete result at a nearby base, so only what may have
-changed is searched:
+changed is searched. The base moved as a rigid body, so every target moved with it, and
+along the path the change this makes to a branch's solution is smooth:
 
-1. one batch: the seeds; a *probe* (multi-start with the ``_PROBE`` budget) at the
-   anchors holding fewer seeds than slots and at targets with no seed; and, at every
-   target with fewer seeds than slots, its path neighbours' seeds;
-2. a target whose seeds fail or jump (a solution more than ``_FAR_APART_RAD`` from its
-   seed) is probed and continued from all its neighbours' solutions in the first
-   *sweep*; every sweep continues the solutions found in the previous batch into the
-   neighbours with free slots, until none is found. When more than a quarter of the
+1. first batch: the seeds of every ``_COARSE``-th target (all of them on paths of fewer
+   than ``_SPLIT_TARGETS`` reachable targets); a *probe* (multi-start with the ``_PROBE``
+   budget) at targets with no seed; and, at every target with fewer seeds than slots, the
+   seeds of the nearest target on each side holding more, within a sweep's reach
+   (``_SWEEP_M``, ``_SWEEP_TARGETS``; a boundary of a branch's region moves along the
+   path with the base);
+2. second batch: the other targets, each seed moved by the change Newton made to the same
+   slot at the first batch's targets around it, interpolated (a cubic through four, in
+   arc length): from there Newton needs about one step where it needs three or four from
+   the seed; with it, a probe at the anchors holding fewer seeds than slots unless all
+   their seeds came back near themselves;
+3. a target whose seeds fail or jump (a solution more than ``_FAR_APART_RAD`` from its
+   seed) and that then holds fewer solutions than a path neighbour takes all the
+   neighbours' solutions in the first *sweep*, and is probed in the next if it still
+   does; anchors among them are probed in the first. Every sweep continues the solutions
+   found in the previous batch into the targets with free slots within its reach that
+   the batch before did not try, until none is found. When more than a quarter of the
    seeded targets fail or jump, the seeds come from afar: the search of the previous
    section runs instead.
 
 A branch that appears as the base moves (two solutions born at a fold) is so found where
-it enters from a neighbouring target or where it reaches a probed target; a seed that no
+it enters from a target that held it or where it reaches a probed target; a seed that no
 longer converges leaves its slot free, to be refilled from the neighbours.
 
 Redundant chains (more joints than task dimensions) have a continuum of solutions: the
@@ -102,6 +113,12 @@ _STARTS = newton.Options(max_iter=60, lam0=1e-2, tol=_NEWTON_TOL, max_step=1.0)
 _PROBE = newton.Options(max_iter=20, lam0=1e-2, tol=_NEWTON_TOL, max_step=1.0)
 _TURN_ROUNDS = 2
 _FAR_APART_RAD = 1.0  # neighbours' slots this different are followed both
+_COARSE = 8  # warm case: seeds run first every this many targets, the others predicted
+_SPLIT_TARGETS = 256  # ... on paths of at least this many reachable targets
+_CHANGE_RAD = 0.5  # ... from changes of the seeds there up to this (radians, max joint)
+_AGREE_RAD = 0.1  # ... when the two sides agree to this (radians, max joint)
+_SWEEP_M = 0.02  # a sweep continues a solution this far along the path (metres) ...
+_SWEEP_TARGETS = 32  # ... and at most this many targets
 _FOLD_RATIO = 0.05  # sigma_min / sigma_max below which a solution is near a fold
 _FOLD_STEPS_RAD = (-1.4, -0.7, -0.35, 0.35, 0.7, 1.4)
 
@@ -152,6 +169,19 @@ def halton(count: int, dims: int) -> FloatArray:
                 k //= base
             out[i, d] = r
     return out
+
+
+def _nearest(has: BoolArray) -> tuple[IntArray, IntArray]:
+    """For every position of the last axis of ``has`` ``(..., n)``, the nearest position
+    before it and the nearest after it where ``has`` holds: ``-1`` and ``n`` where none."""
+    n = has.shape[-1]
+    at = np.broadcast_to(np.arange(n), has.shape)
+    before = np.maximum.accumulate(np.where(has, at, -1), axis=-1)
+    after = np.flip(np.minimum.accumulate(np.flip(np.where(has, at, n), -1), axis=-1), -1)
+    pad = (*has.shape[:-1], 1)
+    left = np.concatenate([np.full(pad, -1), before[..., :-1]], axis=-1)
+    right = np.concatenate([after[..., 1:], np.full(pad, n)], axis=-1)
+    return left, right
 
 
 class _Table:
@@ -628,91 +658,236 @@ class BranchSolver:
 
     def _warm(self, table: _Table, targets: newton.Targets, seeds: FloatArray) -> None:
         """Path-ordered targets of a finite set, with the solutions at a nearby base as
-        seeds (see the module docstring). One batch: the seeds, the probes, and, for the
-        targets with fewer seeds than slots, their neighbours' seeds. Targets whose seeds
-        fail or jump then pull their neighbours' solutions and are probed, in the first
-        sweep; when they are many, the seeds came from afar and the full path search runs
-        instead."""
+        seeds (see the module docstring): two batches, the seeds of every ``_COARSE``-th
+        target first, then the others from predicted starts; then sweeps while they find
+        something. When many seeds fail or jump, they came from afar and the full path
+        search runs instead."""
         n, s, _ = seeds.shape
+        k = self.k
         live = np.nonzero(table.capacity > 0)[0]
-        given = ~np.isnan(seeds[live]).any(axis=2)
+        given = np.asarray(~np.isnan(seeds[live]).any(axis=2))
         held = given.sum(axis=1)
         anchor = np.zeros(n, dtype=bool)
         anchor[np.r_[np.arange(0, n, self.settings.multistart_every), n - 1]] = True
-        probed = ((held < self.k) & anchor[live]) | (held == 0)
-        probe, short = live[probed], live[held < self.k]
+        short, unseeded = live[held < k], live[held == 0]
         seeded = np.asarray(~np.isnan(seeds).any(axis=2))
-        (q, ok), (qp, okp), (qc, okc) = self._runs(
+        richer = self._richer(targets, seeded.sum(axis=1), short)
+        coarse = np.asarray(live % _COARSE == 0)
+        coarse[:1] = coarse[-1:] = True
+        if live.size < _SPLIT_TARGETS:  # a second batch would cost more than it saves
+            coarse[:] = True
+        first = live[coarse]
+        (qa, oka), (qp, okp), (qc, okc) = self._runs(
             targets,
             [
-                (live, seeds[live], _NEARBY),
-                (probe, self._halton(probe), _PROBE),
-                (short, self._from_neighbours(seeds, seeded, short), _NEARBY),
+                (first, seeds[first], _NEARBY),
+                (unseeded, self._halton(unseeded), _PROBE),
+                (short, self._from_neighbours(seeds, seeded, short, richer), _NEARBY),
             ],
         )
+        # anchors with free slots are probed unless every seed came back near itself
+        with np.errstate(invalid="ignore"):
+            back = np.asarray(oka & (self.gap(qa, seeds[first]) <= _FAR_APART_RAD))
+        doubt = anchor[first] & (held[coarse] < k) & (held[coarse] > 0)
+        doubt &= ~(back | ~given[coarse]).all(axis=1)
+        doubtful, fine = first[doubt], live[~coarse]
+        starts = self._predicted(targets, seeds, first, qa, oka, fine) if fine.size else seeds[fine]
+        (qd, okd), (qb, okb) = self._runs(
+            targets, [(doubtful, self._halton(doubtful), _PROBE), (fine, starts, _NEARBY)]
+        )
+        q = np.empty((live.size, s, seeds.shape[2]))
+        ok = np.empty((live.size, s), dtype=bool)
+        q[coarse], ok[coarse], q[~coarse], ok[~coarse] = qa, oka, qb, okb
         self._offer(table, live, q, ok, self._seed_slots(live.size, s), fresh=False)
         with np.errstate(invalid="ignore"):
-            jumped = (given & ~(ok & (self.gap(q, seeds[live]) <= _FAR_APART_RAD))).any(axis=1)
-        if 4 * int(jumped.sum()) > int((held > 0).sum()):
+            near = np.asarray(ok & (self.gap(q, seeds[live]) <= _FAR_APART_RAD))
+        off = (given & ~near).any(axis=1)
+        if 4 * int(off.sum()) > int((held > 0).sum()):
             self._path(table, targets, align=False)
             return
         self._offer(table, short, qc, okc, self._neighbour_slots(short.size), fresh=True)
-        self._offer_starts(table, probe, qp, okp)
-        new, pull = table.fresh.copy(), live[jumped]
+        self._offer_starts(table, unseeded, qp, okp)
+        self._offer_starts(table, doubtful, qd, okd)
+        jumped = live[off]
+        pull = jumped[self._fewer_than_neighbours(table, jumped)]
+        new, probe = table.fresh.copy(), jumped[anchor[jumped] & table.short(jumped)]
+        tried = np.zeros(n, dtype=bool)
+        tried[short[(richer[0] >= 0) | (richer[1] >= 0)]] = True
         for _ in range(n):
-            new = self._sweep(table, targets, new, pull)
+            new, tried = self._sweep(table, targets, new, tried, pull, probe)
+            probe = pull[self._fewer_than_neighbours(table, pull)]
             pull = pull[:0]
-            if not new.any():
+            if not new.any() and not probe.size:
                 return
+
+    def _predicted(
+        self,
+        targets: newton.Targets,
+        seeds: FloatArray,
+        done: IntArray,
+        q: FloatArray,
+        ok: BoolArray,
+        idx: IntArray,
+    ) -> FloatArray:
+        """Starts ``(t, s, dof)`` for the targets ``idx`` from their ``seeds`` ``(n, s, dof)``,
+        moved by the change Newton made to the same slot's seeds at the targets ``done``
+        (sorted; solutions ``q`` ``(d, s, dof)``, ``ok`` ``(d, s)``), interpolated along
+        the path.
+
+        The base moved as a rigid body, so every target did, and along a branch the change
+        of the solution is a smooth function of the arc length: the cubic through the
+        changes at the two ``done`` targets before and the two after (Lagrange's form) is
+        off by the fourth power of their spacing, and Newton converges from there in about
+        one step where it needs three or four from the seed. Near the ends of the path the
+        line through the nearest two is used; a slot whose changes are missing, larger
+        than ``_CHANGE_RAD`` or farther apart than ``_AGREE_RAD`` keeps its plain seed.
+        """
+        d = done.size
+        change = q - seeds[done]
+        with np.errstate(invalid="ignore"):
+            bad = ~ok | ~(np.abs(change).max(axis=2) <= _CHANGE_RAD)
+        change[bad] = 0.0
+        # the four done targets around each interval between two of them, and their spread
+        right = np.arange(1, d)
+        around = np.stack([right - 2, right - 1, right, right + 1]).clip(0, d - 1)
+        cubic = (right >= 2) & (right <= d - 2)
+        spread = np.zeros((d - 1, change.shape[1]))
+        for i in range(4):
+            apart = np.abs(change[around[i]] - change[around[1]]).max(axis=2)
+            apart[bad[around[i]] | bad[around[1]]] = np.inf
+            if i in (0, 3):
+                apart[~cubic] = 0.0
+            np.maximum(spread, apart, out=spread)
+        # Lagrange weights at each target, in arc length along the path
+        step = np.sqrt((np.diff(targets.points, axis=1) ** 2).sum(axis=0))
+        arc = np.r_[0.0, np.cumsum(step)]
+        interval = np.searchsorted(done, idx).clip(1, d - 1) - 1
+        pick = around[:, interval]  # (4, t)
+        four = cubic[interval]
+        at, xs = arc[idx], arc[done[pick]]
+        weights = np.ones((4, idx.size))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for i in range(4):
+                for j in range(4):
+                    if j != i:
+                        weights[i] *= (at - xs[j]) / (xs[i] - xs[j])
+            line = (at - xs[1]) / (xs[2] - xs[1])  # the line through the middle two
+        four &= np.isfinite(weights).all(axis=0)
+        weights[:, ~four] = 0.0
+        weights[1, ~four], weights[2, ~four] = 1.0 - line[~four], line[~four]
+        weights[:, ~np.isfinite(line)] = 0.0
+        moved = weights[0][:, None, None] * change[pick[0]]
+        for i in range(1, 4):
+            moved += weights[i][:, None, None] * change[pick[i]]
+        moved[~(spread[interval] <= _AGREE_RAD)] = 0.0
+        return np.asarray(seeds[idx] + moved)
 
     def _halton(self, idx: IntArray) -> FloatArray:
         """The multi-start set for each of the targets ``idx``: ``(t, S, dof)``."""
         return np.broadcast_to(self.starts, (idx.size, *self.starts.shape))
 
-    def _from_neighbours(self, q: FloatArray, use: BoolArray, child: IntArray) -> FloatArray:
+    def _from_neighbours(
+        self,
+        q: FloatArray,
+        use: BoolArray,
+        child: IntArray,
+        sources: tuple[IntArray, IntArray] | None = None,
+    ) -> FloatArray:
         """Starts ``(t, 2k, dof)`` for targets ``child`` from the slots ``use`` ``(n, k)`` of
-        ``q`` ``(n, k, dof)`` at the previous and the next target (at the ends, the one
-        neighbour); the next one's slot only where it differs from the previous one's."""
+        ``q`` ``(n, k, dof)`` at two source targets each: ``sources`` ``(t,)`` each (``-1``
+        for none), by default the previous and the next target (at the ends, the one
+        neighbour); the second one's slot only where it differs from the first one's."""
         n = q.shape[0]
-        left = np.where(child > 0, child - 1, child + 1)
-        right = np.where(child < n - 1, child + 1, child - 1)
-        first = np.where(use[left][..., None], q[left], np.nan)
-        second = np.where(use[right][..., None], q[right], np.nan)
+        if sources is None:
+            sources = (
+                np.where(child > 0, child - 1, child + 1),
+                np.where(child < n - 1, child + 1, child - 1),
+            )
+        first, second = (
+            np.where((use[src] & (src >= 0)[:, None])[..., None], q[src], np.nan) for src in sources
+        )
         with np.errstate(invalid="ignore"):
-            second[self.gap(q[left], second) <= _FAR_APART_RAD] = np.nan
+            held = np.where((sources[0] >= 0)[:, None, None], q[sources[0]], np.nan)
+            second[self.gap(held, second) <= _FAR_APART_RAD] = np.nan
         return np.concatenate([first, second], axis=1)
+
+    def _sources(self, targets: newton.Targets, has: BoolArray) -> tuple[IntArray, IntArray]:
+        """For every target, the nearest target before and the nearest after it (path
+        order) where ``has`` ``(n,)``, within a sweep's reach; ``-1`` where none."""
+        left, right = _nearest(has)
+        at = np.arange(has.size)
+        return self._within_reach(targets, left, at), self._within_reach(targets, right, at)
+
+    def _richer(
+        self, targets: newton.Targets, count: IntArray, child: IntArray
+    ) -> tuple[IntArray, IntArray]:
+        """For each of the targets ``child`` (each holding fewer than k), the nearest
+        target before and the nearest after it holding more than it by ``count`` ``(n,)``,
+        within a sweep's reach; ``-1`` where none."""
+        left, right = _nearest(count[None, :] > np.arange(self.k)[:, None])  # (k, n)
+        c = count[child]
+        return (
+            self._within_reach(targets, left[c, child], child),
+            self._within_reach(targets, right[c, child], child),
+        )
+
+    @staticmethod
+    def _within_reach(targets: newton.Targets, src: IntArray, at: IntArray) -> IntArray:
+        """``src`` where it is a target (``0 <= src < n``) next to ``at`` or within
+        ``_SWEEP_M`` and ``_SWEEP_TARGETS`` targets of it, else ``-1``."""
+        n = targets.points.shape[1]
+        some = (src >= 0) & (src < n)
+        there = np.where(some, src, at)
+        d = targets.points[:, there] - targets.points[:, at]
+        steps = np.abs(there - at)
+        close = ((d * d).sum(axis=0) <= _SWEEP_M**2) & (steps <= _SWEEP_TARGETS)
+        return np.where(some & ((steps == 1) | close), src, -1)
+
+    def _fewer_than_neighbours(self, table: _Table, idx: IntArray) -> BoolArray:
+        """Targets ``idx`` holding fewer solutions than a path neighbour and than their
+        capacity."""
+        n, c = table.q.shape[0], table.counts()
+        most = np.maximum(c[np.maximum(idx - 1, 0)], c[np.minimum(idx + 1, n - 1)])
+        return np.asarray((c[idx] < most) & table.short(idx))
 
     def _neighbour_slots(self, t: int) -> IntArray:
         return np.tile(np.r_[np.arange(self.k), np.arange(self.k)], (t, 1))
 
     def _sweep(
-        self, table: _Table, targets: newton.Targets, new: BoolArray, pull: IntArray
-    ) -> BoolArray:
-        """Continue the ``new`` ``(n, k)`` solutions into the neighbours with free slots
+        self,
+        table: _Table,
+        targets: newton.Targets,
+        new: BoolArray,
+        tried: BoolArray,
+        pull: IntArray,
+        probe: IntArray,
+    ) -> tuple[BoolArray, BoolArray]:
+        """Continue the ``new`` ``(n, k)`` solutions into the targets with free slots up to
+        ``_SWEEP_M`` along the path but for those ``tried`` ``(n,)`` by the sweep before
         (each preferring its slot: slots need not follow the path when the seeds come from
-        afar); the targets ``pull`` take every solution of their neighbours and are probed,
-        in the same batch. Returns the solutions this found."""
+        afar); the targets ``pull`` take every solution of their neighbours, and ``probe``
+        get a probe, in the same batch. Returns the solutions this found and the targets
+        it tried."""
         n = new.shape[0]
-        near = np.zeros(n, dtype=bool)
-        has = np.asarray(new.any(axis=1))
-        near[1:] |= has[:-1]
-        near[:-1] |= has[1:]
+        left, right = self._sources(targets, np.asarray(new.any(axis=1)))
+        left[pull] = np.where(pull > 0, pull - 1, -1)
+        right[pull] = np.where(pull < n - 1, pull + 1, -1)
+        near = ((left >= 0) | (right >= 0)) & ~tried
         near[pull] = True
         child = np.nonzero(near & table.short())[0]
-        probe = pull[table.short(pull)]
-        if not child.size:
-            return np.zeros_like(new)
+        probe = probe[table.short(probe)]
+        near[:] = False
+        near[child] = True
+        if not child.size and not probe.size:
+            return np.zeros_like(new), near
         use = new.copy()
         around = np.r_[pull - 1, pull + 1].clip(0, n - 1)
         use[around] |= table.occupied[around]
         before = table.occupied.copy()
+        starts = self._from_neighbours(table.q, use, child, (left[child], right[child]))
         (q, ok), (qp, okp) = self._runs(
-            targets,
-            [
-                (child, self._from_neighbours(table.q, use, child), _NEARBY),
-                (probe, self._halton(probe), _PROBE),
-            ],
+            targets, [(child, starts, _NEARBY), (probe, self._halton(probe), _PROBE)]
         )
         self._offer(table, child, q, ok, self._neighbour_slots(child.size), fresh=True)
         self._offer_starts(table, probe, qp, okp)
-        return table.occupied & ~before
+        return table.occupied & ~before, near

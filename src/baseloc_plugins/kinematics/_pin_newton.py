@@ -39,8 +39,6 @@ _LAMBDA_MIN = 1e-12
 _LAMBDA_MAX = 1e6
 _SMALL_BATCH = 512  # above this many problems, temporaries of the Gram matrix outgrow caches
 _NEAR_PI_SIN = 1e-3  # below this sin(angle), with cos < 0, the log uses the symmetric part
-_ROLL_A = [1, 2, 0]  # component c -> c + 1 (mod 3), for cross products by rows
-_ROLL_B = [2, 0, 1]  # component c -> c + 2 (mod 3)
 
 
 @dataclass(frozen=True)
@@ -75,7 +73,11 @@ def rotation_error(
     """
     # With M = R* R^T: vee(M - M^T) = sum_j R[:, j] x R*[:, j], trace(M) = sum_j R[:, j].R*[:, j]
     r, t = current, target
-    v = (r[:, _ROLL_A] * t[:, _ROLL_B] - r[:, _ROLL_B] * t[:, _ROLL_A]).sum(axis=0)
+    v = np.empty((3, r.shape[-1]))
+    for c, (a, b) in enumerate(((1, 2), (2, 0), (0, 1))):  # component c of the cross products
+        x = r[:, a] * t[:, b]
+        x -= r[:, b] * t[:, a]
+        np.add(x[0] + x[1], x[2], out=v[c])  # the three columns, in a fixed order
     cos = 0.5 * ((r * t).sum(axis=0).sum(axis=0) - 1.0)  # 3 + 3 terms, in a fixed order
     sin = 0.5 * np.sqrt((v * v).sum(axis=0))
     angle = np.arctan2(sin, cos)

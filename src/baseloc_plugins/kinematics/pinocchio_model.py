@@ -26,6 +26,16 @@ form a continuum, and the slots hold a sample of it: multi-start solutions at le
 neighbour. Such a sample cannot contain every configuration, so the contract check
 ``ik_contains_fk_configuration`` does not apply to redundant arms.
 
+Near a wrist singularity the multi-start can miss solutions of a finite set. Where the
+wrist of a 6-joint arm nearly degenerates (joint 5 of a UR arm near 0 or pi, axes 4 and 6
+almost aligned), a solution and its wrist-flipped partner lie at the bottom of a shallow
+valley of the pose error, and Newton runs from the start set stall in that valley (errors
+about 1e-6) rather than reach the partner. Measured on single UR poses (joint 5 at 0 or pi
+plus or minus d, the other joints uniform in [-pi, pi], 400 poses per d), the share of poses
+with at least one of the 8 solutions missing is, for the UR5 (UR10): 91 % (88 %) at
+d = 1e-4 rad, 43 % (38 %) at 1e-3, 19 % (16 %) at 3e-3, 6 % (3 %) at 1e-2 and 0.5 % (0.5 %)
+at 3e-2. What is returned stays verified; only the count falls short (typically 4 to 7 of 8).
+
 Reach
 -----
 ``reach_m`` and the workspace test of ``solve_ik`` are certified by branch and bound
@@ -45,11 +55,14 @@ Speed
 -----
 Along ``path_ordered`` targets a full multi-start runs only every ``multistart_every``
 targets. With the caller's ``seeds`` everywhere (the framework passes the solutions
-found at the previous base), an evaluation is one batched Newton run from the seeds, a
-short multi-start (a *probe*) at anchors with free slots and at unseeded targets, and
-continuation from path neighbours into targets with free slots, in one batch: about
-20 iterations; for 1,000 UR5 pose targets with 8 branches, about 10 ms at the same base
-and 30 ms one centimetre away, on one core.
+found at the previous base), an evaluation is two batched Newton runs (``_pin_branches``,
+the warm case): the seeds of every 8th target (of every target on paths of fewer than
+256 reachable ones), with continuation into targets short of slots; then the other
+targets from their seeds moved by the change the first run made nearby (interpolated
+along the path: the base moved as a rigid body, so the change is smooth), where Newton
+needs about one step instead of three or four. Probes run only where seeds failed, and
+sweeps only where a branch's region moved. For 1,000 UR5 pose targets with 8 branches,
+about 18 ms at the same base and 40 ms at a base 1 to 2 cm away, on one core.
 """
 
 from __future__ import annotations
