@@ -77,6 +77,7 @@ from baseloc_core.errors import ConfigError
 from baseloc_core.interfaces import KinematicModel, KinematicTags
 from baseloc_core.params import Mount
 from baseloc_core.types import (
+    BoolArray,
     FloatArray,
     IKSolutions,
     IKTargets,
@@ -85,7 +86,7 @@ from baseloc_core.types import (
 )
 from baseloc_plugins.kinematics import _pin_robots
 from baseloc_plugins.kinematics._pin_branches import BranchSettings, BranchSolver
-from baseloc_plugins.kinematics._pin_chain import SerialChain
+from baseloc_plugins.kinematics._pin_chain import JointKind, SerialChain
 from baseloc_plugins.kinematics._pin_load import LoadedArm, load_arm
 
 _DISTINCT_RAD = 1e-4  # finite solution sets: closer solutions are one (radians, max joint)
@@ -252,6 +253,14 @@ class PinocchioModel(KinematicModel):
         continuous joints get ``[-pi, pi]`` (compared modulo 2 pi)."""
         chain = self._ready()
         return np.array(chain.lower), np.array(chain.upper)
+
+    @property
+    def continuous_joints(self) -> BoolArray:
+        """``(dof,)`` True for the URDF's ``continuous`` joints only. A ``revolute`` joint
+        has stops even when its range spans a full turn (a UR joint's +-2 pi): the planner
+        compares it modulo 2 pi, and the motion check keeps each stage within its limits."""
+        chain = self._ready()
+        return np.array([k is JointKind.CONTINUOUS for k in chain.kinds])
 
     @property
     def max_solutions(self) -> int:
