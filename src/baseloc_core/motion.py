@@ -56,14 +56,17 @@ class MotionSettings:
         break (the nearest solution is on another branch).
     max_rounds:
         Rounds of refinement (each halves the spacing where a step is too large).
-    boundary_iterations:
-        Bisection steps that place an interval end between a passing and a failing sample.
+    boundary_samples, boundary_rounds:
+        An interval end between a passing and a failing sample is placed by
+        ``boundary_rounds`` rounds of ``boundary_samples`` samples each: to 1/1024 of the
+        sub-step with the defaults.
     """
 
     max_step_rad: float = 0.05
     jump_factor: float = 3.0
     max_rounds: int = 5
-    boundary_iterations: int = 10
+    boundary_samples: int = 31
+    boundary_rounds: int = 2
 
     @property
     def jump_rad(self) -> float:
@@ -255,23 +258,31 @@ class MotionChecker:
     def _boundary(
         self, stage: Stage, t_ok: float, q_ok: FloatArray, t_bad: float
     ) -> tuple[FloatArray, FloatArray]:
-        """Bisect between a passing and a failing sample. Returns the passing points found,
-        from ``t_ok`` towards ``t_bad`` (each within the jump bound of the one before)."""
+        """Place an interval end between a passing and a failing sample: a few rounds of
+        ``boundary_samples`` samples at once (one IK and one collision call per round), each
+        round narrowing to the first failing sample. Returns the passing points found, from
+        ``t_ok`` towards ``t_bad``, each within the jump bound of the one before; the end is
+        located to ``(t_bad - t_ok) / (boundary_samples + 1) ** boundary_rounds``."""
         st = self.settings
-        ts: list[float] = []
+        ts: list[FloatArray] = []
         qs: list[FloatArray] = []
-        for _ in range(st.boundary_iterations):
-            t_mid = 0.5 * (t_ok + t_bad)
-            q_mid, s_mid = self.solve(stage, np.array([t_mid]), q_ok[None])
-            step = float(np.abs(q_mid[0] - q_ok).max())
-            inside = bool(self.within_limits(q_mid)[0])
-            if s_mid[0] == NodeStatus.FREE and inside and step <= st.jump_rad:
-                t_ok, q_ok = t_mid, q_mid[0]
-                ts.append(t_mid)
-                qs.append(q_mid[0])
-            else:
-                t_bad = t_mid
-        return np.asarray(ts, dtype=float), np.asarray(qs, dtype=float).reshape(len(ts), -1)
+        for _ in range(st.boundary_rounds):
+            grid = np.linspace(t_ok, t_bad, st.boundary_samples + 2)[1:-1]
+            q, status = self.solve(stage, grid, np.repeat(q_ok[None], len(grid), axis=0))
+            good = (status == NodeStatus.FREE) & self.within_limits(q)
+            prev = np.vstack([q_ok[None], q[:-1]])
+            good &= np.abs(q - prev).max(axis=1) <= st.jump_rad
+            n = int(np.argmin(good)) if not good.all() else len(grid)
+            if n:
+                ts.append(grid[:n])
+                qs.append(q[:n])
+                t_ok, q_ok = float(grid[n - 1]), q[n - 1]
+            if n == len(grid):
+                break  # everything up to the failing sample passes: done
+            t_bad = float(grid[n])
+        if not ts:
+            return np.zeros(0), np.zeros((0, len(q_ok)))
+        return np.concatenate(ts), np.concatenate(qs)
 
     # ------------------------------------------------------------------------ plan
 
