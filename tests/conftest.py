@@ -8,6 +8,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import settings
@@ -16,6 +17,20 @@ from stevedore import ExtensionManager
 ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / "data"
 EXAMPLES = ROOT / "examples"
+
+
+def wenger_robot(**params: Any) -> dict[str, Any]:
+    """The robot section of the paper's arm (Wenger's preset, 0.1 m links, shoulder 1.2 m
+    above the floor), with ``params`` added: the robot of most small test scenarios."""
+    return {
+        "plugin": "analytic_3r",
+        "params": {
+            "preset": "wenger_orthogonal",
+            "link_radius_m": 0.1,
+            "mount": {"xyz_m": [0, 0, 1.2]},
+            **params,
+        },
+    }
 
 
 @pytest.fixture(scope="session")

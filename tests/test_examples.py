@@ -10,9 +10,7 @@ from __future__ import annotations
 import pytest
 
 from baseloc_core.config import load_scenario
-from baseloc_core.motion import MotionSettings
 from baseloc_core.scenario import Run
-from baseloc_core.verify import verify_plan
 
 from .conftest import EXAMPLES
 
@@ -27,16 +25,7 @@ def test_example_plans_completely(name: str, max_stops: int) -> None:
     plan = run.plan()
     assert plan.complete, [(g.t_start, g.t_end, g.detail) for g in plan.gaps]
     assert 1 <= len(plan.stages) <= max_stops
-    cap = scenario.capability
-    report = verify_plan(
-        plan,
-        run.robot,
-        run.collision,
-        run.cells,
-        cap.continuity_gain_rad_per_m,
-        path=run.path,
-        motion_jump_rad=MotionSettings(max_step_rad=cap.motion_step_rad).jump_rad,
-    )
+    report = run.verify(plan)
     assert report["ok"], report
     assert plan.stages[0].t_start == 0.0
     assert plan.stages[-1].t_end == pytest.approx(plan.path_length)

@@ -11,7 +11,7 @@ from baseloc_core.planning.assemble import drop_redundant_stages
 from baseloc_core.scenario import Run, load_builtin
 from baseloc_core.types import BasePose, NodeStatus, Plan, Stage
 
-from .conftest import ROOT
+from .conftest import ROOT, wenger_robot
 
 
 def _stage(index: int, lo: float, hi: float) -> Stage:
@@ -66,14 +66,7 @@ def test_physical_gap_stays_physical() -> None:
     """A stretch no base can reach keeps its reason, and says the probes agree."""
     doc = {
         "name": "climb",
-        "robot": {
-            "plugin": "analytic_3r",
-            "params": {
-                "preset": "wenger_orthogonal",
-                "link_radius_m": 0.1,
-                "mount": {"xyz_m": [0, 0, 1.2]},
-            },
-        },
+        "robot": wenger_robot(),
         "task": {"polyline": [[1.5, 0, 1.2], [1.5, 0, 9.0]]},
         "encoder": {"plugin": "octree", "params": {"cell_size_m": 0.2}},
         "planner": {"max_stages": 3},

@@ -22,6 +22,8 @@ from baseloc_core.scenario import Run
 from baseloc_core.types import Plan, continuous_joints
 from baseloc_core.verify import verify_plan
 
+from .conftest import wenger_robot
+
 NARROW_Q1 = ([-2.0, -math.pi, -math.pi], [2.0, math.pi, math.pi])
 FREE = ([-math.pi] * 3, [math.pi] * 3)
 
@@ -31,16 +33,7 @@ def _scenario(lower: list[float], upper: list[float]) -> dict[str, Any]:
     arc = [[3.0 * math.cos(a), 3.0 * math.sin(a), 1.2] for a in angles]
     return {
         "name": "arc",
-        "robot": {
-            "plugin": "analytic_3r",
-            "params": {
-                "preset": "wenger_orthogonal",
-                "link_radius_m": 0.1,
-                "mount": {"xyz_m": [0, 0, 1.2]},
-                "joint_lower": lower,
-                "joint_upper": upper,
-            },
-        },
+        "robot": wenger_robot(joint_lower=lower, joint_upper=upper),
         "environment": {
             "obstacles": [],
             "floor_region": {"polygon": [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]},

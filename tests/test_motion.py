@@ -16,7 +16,7 @@ from baseloc_core.registry import load_plugin
 from baseloc_core.scenario import Run, load_builtin
 from baseloc_core.types import IKTargets, NodeStatus, Plan, invert_transform
 
-from .conftest import ROOT
+from .conftest import ROOT, wenger_robot
 
 _PROBE: dict[str, Any] = {}
 
@@ -124,14 +124,7 @@ def test_end_beyond_reach_is_cut_exactly() -> None:
     edge claim would be) is cut back by the motion check to where IK really ends."""
     doc = {
         "name": "climb",
-        "robot": {
-            "plugin": "analytic_3r",
-            "params": {
-                "preset": "wenger_orthogonal",
-                "link_radius_m": 0.1,
-                "mount": {"xyz_m": [0, 0, 1.2]},
-            },
-        },
+        "robot": wenger_robot(),
         "task": {"polyline": [[1.5, 0, 1.2], [1.5, 0, 1.2 + 4.6]]},
         "encoder": {"plugin": "octree", "params": {"cell_size_m": 0.2}},
         "planner": {"max_stages": 2},

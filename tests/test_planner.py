@@ -16,18 +16,13 @@ from baseloc_core.config import parse_scenario
 from baseloc_core.scenario import Run, load_builtin
 from baseloc_core.types import NodeStatus, Plan
 
+from .conftest import wenger_robot
+
 
 def _scenario(**overrides: Any) -> dict[str, Any]:
     doc: dict[str, Any] = {
         "name": "line",
-        "robot": {
-            "plugin": "analytic_3r",
-            "params": {
-                "preset": "wenger_orthogonal",
-                "link_radius_m": 0.1,
-                "mount": {"xyz_m": [0, 0, 1.2]},
-            },
-        },
+        "robot": wenger_robot(),
         "environment": {"obstacles": []},
         "task": {"polyline": [[0, 0, 1.2], [12, 0, 1.2]]},
         "encoder": {"plugin": "octree", "params": {"cell_size_m": 0.25}},

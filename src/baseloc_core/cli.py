@@ -88,7 +88,6 @@ def _load(file: str | None):  # type: ignore[no-untyped-def]
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from baseloc_core.motion import MotionSettings
     from baseloc_core.results import (
         SUMMARY_HEADER,
         plan_to_dict,
@@ -99,7 +98,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         write_plan_json,
     )
     from baseloc_core.scenario import Run
-    from baseloc_core.verify import verify_plan
 
     progress = _say(args.quiet)
     scenario = _load(args.file)
@@ -113,16 +111,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     plan = run.plan(progress)
     plan.statistics.setdefault("wall_time_s", {})["setup"] = setup_s
     t0 = time.perf_counter()
-    cap = scenario.capability
-    verification = verify_plan(
-        plan,
-        run.robot,
-        run.collision,
-        run.cells,
-        cap.continuity_gain_rad_per_m,
-        path=run.path,
-        motion_jump_rad=MotionSettings(max_step_rad=cap.motion_step_rad).jump_rad,
-    )
+    verification = run.verify(plan)
     plan.statistics["wall_time_s"]["verification"] = time.perf_counter() - t0
     document = plan_to_dict(plan, scenario.name, scenario.model_dump(mode="json"), run.cells)
     document["verification"] = verification

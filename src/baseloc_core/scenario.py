@@ -190,6 +190,22 @@ class Run:
             n_starts=int(n_starts),
         )
 
+    def verify(self, plan: Plan) -> dict[str, Any]:
+        """Check a plan of this run independently of the planner, with the scenario's own
+        models and settings (``baseloc_core.verify.verify_plan``)."""
+        from baseloc_core.verify import verify_plan
+
+        cap = self.scenario.capability
+        return verify_plan(
+            plan,
+            self.robot,
+            self.collision,
+            self.cells,
+            cap.continuity_gain_rad_per_m,
+            path=self.path,
+            motion_jump_rad=MotionSettings(max_step_rad=cap.motion_step_rad).jump_rad,
+        )
+
     def plan(self, progress: Progress | None = None) -> Plan:
         """Plan the scenario with its planner; independent jobs go to its executor."""
         settings = self.dp_settings()
