@@ -129,3 +129,47 @@ def test_pinocchio_reads_the_export_with_the_same_continuous_joints(
     assert (lower[0], upper[0]) == (-2.0, 2.0)
     q = np.array([[1.9, 2.5, -3.0], [-1.5, -3.1, 3.1]])
     np.testing.assert_allclose(numerical.forward(q), analytic.forward(q), atol=1e-12)
+
+
+@pytest.mark.parametrize("motion_check", [True, False])
+def test_stops_at_plus_minus_pi_are_not_wrapped_across(motion_check: bool) -> None:
+    """A UR5 whose joints stop at +-pi (``ur5_joint_limited``), with a wall that puts its
+    base where joint 1 works near +-pi: the planner must not join +3.1 and -3.1 rad as
+    neighbours (that is almost a full turn), so the plan stays inside the URDF limits,
+    complete and verified, with or without the motion check."""
+    doc = {
+        "name": "ur5_jl",
+        "robot": {
+            "plugin": "pinocchio",
+            "params": {
+                "robot": "ur5_joint_limited",
+                "task": "pose",
+                "mount": {"xyz_m": [0.0, 0.0, 0.75]},
+            },
+            "footprint": {"length_m": 0.5, "width_m": 0.4, "height_m": 0.6},
+        },
+        "collision": {"plugin": "coal"},
+        "environment": {
+            "obstacles": [
+                {"kind": "box", "name": "wall", "center": [0.6, 0, 1], "size": [0.6, 4, 2]}
+            ]
+        },
+        "task": {"polyline": [[0, -0.6, 0.87], [0, 0.6, 0.87]], "tool_rpy": [math.pi, 0, 0]},
+        "encoder": {"plugin": "octree", "params": {"cell_size_m": 0.05}},
+        "capability": {"continuity_gain_rad_per_m": 20.0, "motion_check": motion_check},
+        "optimizer": {
+            "plugin": "nelder_mead",
+            "params": {"n_starts": 1, "initial_step": 0.15, "xatol": 0.005},
+        },
+        "planner": {"n_states": 2, "evaluations_per_state": 20, "screening_points": 8},
+    }
+    run = Run.build(parse_scenario(doc, "<ur5 joint limited>", Path(".")))
+    assert not run.robot.continuous_joints.any()
+    plan = run.plan()
+    assert plan.complete
+    lower, upper = run.robot.joint_limits
+    for st in plan.stages:
+        rows = [st.joint_path] + ([st.motion_q] if st.motion_q is not None else [])
+        for q in rows:
+            assert np.all(q >= lower - 1e-9) and np.all(q <= upper + 1e-9)
+    assert run.verify(plan)["ok"]

@@ -95,6 +95,20 @@ def wraps_full_turn(lower: FloatArray, upper: FloatArray) -> np.ndarray:
     return continuous_joints(lower, upper)
 
 
+def modulo_turn(robot: KinematicModel) -> np.ndarray:
+    """Per joint: True when the planner compares its angles modulo 2 pi and unwraps them
+    along a stage. That is every continuous joint (``robot.continuous_joints``), and every
+    joint with stops whose range exceeds a full turn (a UR joint's +-2 pi: a stage unwrapped
+    this way still fits its limits after a shift by whole turns, which the motion check
+    makes). A joint with stops and a range of one turn (the +-pi of a joint-limited arm)
+    is compared as it is: going from +3.1 to -3.1 rad means turning almost all the way
+    round, not 0.08 rad."""
+    lower, upper = (np.asarray(v, dtype=float) for v in robot.joint_limits)
+    continuous = np.asarray(robot.continuous_joints, dtype=bool)
+    wide = (upper - lower) > TWO_PI + 1e-6
+    return np.asarray(continuous | wide)
+
+
 def joint_step(qa: FloatArray, qb: FloatArray, wraps: np.ndarray) -> FloatArray:
     """Largest absolute joint difference between ``qa`` and ``qb`` (broadcast over leading
     axes, joints last), radians; joints flagged in ``wraps`` are compared modulo 2 pi."""
@@ -139,8 +153,7 @@ class _EvaluatorBase:
         self.rule = rule
         self.floor_region = floor_region
         self.footprint = footprint
-        lower, upper = robot.joint_limits
-        self.wraps = wraps_full_turn(lower, upper)
+        self.wraps = modulo_turn(robot)
         self.mount = robot.mount
         self.reach = float(robot.reach_m)
         self.k = int(robot.max_solutions)

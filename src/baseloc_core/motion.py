@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from baseloc_core.capability import TWO_PI, joint_step, wraps_full_turn
+from baseloc_core.capability import TWO_PI, joint_step, modulo_turn
 from baseloc_core.interfaces import CollisionBackend, KinematicModel
 from baseloc_core.types import (
     FloatArray,
@@ -118,7 +118,7 @@ class MotionChecker:
         self.settings = settings or MotionSettings()
         lower, upper = robot.joint_limits
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
-        self.wraps = wraps_full_turn(self.lower, self.upper)
+        self.wraps = modulo_turn(robot)
         # compared modulo 2 pi, but with real stops: each stage is shifted by whole turns
         # into the limits, and cut where it cannot fit
         self.stops = self.wraps & ~np.asarray(robot.continuous_joints, dtype=bool)

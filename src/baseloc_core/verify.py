@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from baseloc_core.capability import joint_step, wraps_full_turn
+from baseloc_core.capability import joint_step, modulo_turn
 from baseloc_core.interfaces import CollisionBackend, KinematicModel
 from baseloc_core.types import Plan, TaskCells, TaskPath, invert_transform
 
@@ -41,7 +41,7 @@ def verify_plan(
         "max_step_rad", "step_bound_rad", "covers_interval"}``.
     """
     lower, upper = robot.joint_limits
-    wraps = wraps_full_turn(lower, upper)
+    wraps = modulo_turn(robot)
     out = []
     for st in plan.stages:
         q = st.joint_path
