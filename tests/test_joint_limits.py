@@ -131,13 +131,10 @@ def test_pinocchio_reads_the_export_with_the_same_continuous_joints(
     np.testing.assert_allclose(numerical.forward(q), analytic.forward(q), atol=1e-12)
 
 
-@pytest.mark.parametrize("motion_check", [True, False])
-def test_stops_at_plus_minus_pi_are_not_wrapped_across(motion_check: bool) -> None:
-    """A UR5 whose joints stop at +-pi (``ur5_joint_limited``), with a wall that puts its
-    base where joint 1 works near +-pi: the planner must not join +3.1 and -3.1 rad as
-    neighbours (that is almost a full turn), so the plan stays inside the URDF limits,
-    complete and verified, with or without the motion check."""
-    doc = {
+def _ur5_joint_limited(motion_check: bool) -> dict[str, Any]:
+    """A UR5 whose joints stop at +-pi, welding a 1.2 m seam tool-down, with a wall that
+    puts its base where joint 1 works near +-pi."""
+    return {
         "name": "ur5_jl",
         "robot": {
             "plugin": "pinocchio",
@@ -163,6 +160,14 @@ def test_stops_at_plus_minus_pi_are_not_wrapped_across(motion_check: bool) -> No
         },
         "planner": {"n_states": 2, "evaluations_per_state": 20, "screening_points": 8},
     }
+
+
+@pytest.mark.parametrize("motion_check", [True, False])
+def test_stops_at_plus_minus_pi_are_not_wrapped_across(motion_check: bool) -> None:
+    """The planner must not join +3.1 and -3.1 rad of a joint that stops at +-pi as
+    neighbours (that is almost a full turn), so the plan stays inside the URDF limits,
+    complete and verified, with or without the motion check."""
+    doc = _ur5_joint_limited(motion_check)
     run = Run.build(parse_scenario(doc, "<ur5 joint limited>", Path(".")))
     assert not run.robot.continuous_joints.any()
     plan = run.plan()
@@ -173,3 +178,33 @@ def test_stops_at_plus_minus_pi_are_not_wrapped_across(motion_check: bool) -> No
         for q in rows:
             assert np.all(q >= lower - 1e-9) and np.all(q <= upper + 1e-9)
     assert run.verify(plan)["ok"]
+
+
+def test_verification_checks_the_tool_orientation_of_pose_tasks() -> None:
+    """Turning the UR5's last joint keeps the tool point (it lies on that axis) but not the
+    tool orientation: verification must see it, in the cell joint path and the motion."""
+    from dataclasses import replace
+
+    run = Run.build(parse_scenario(_ur5_joint_limited(True), "<ur5>", Path(".")))
+    plan = run.plan()
+    report = run.verify(plan)
+    assert report["ok"] and report["stages"][0]["max_orientation_error_rad"] < 1e-6
+    st = plan.stages[0]
+    assert st.motion_q is not None
+    turn = np.zeros(run.robot.dof)
+    turn[-1] = 0.1
+    bad = replace(st, joint_path=st.joint_path + turn, motion_q=st.motion_q + turn)
+    report = run.verify(replace(plan, stages=[bad]))
+    row = report["stages"][0]
+    assert not report["ok"]
+    assert row["max_position_error_m"] < 1e-6  # the point is still reached...
+    assert row["max_orientation_error_rad"] == pytest.approx(0.1, abs=1e-6)  # ...not the pose
+    assert row["motion"]["max_orientation_error_rad"] == pytest.approx(0.1, abs=1e-6)
+
+
+def test_pose_task_on_a_five_joint_arm_is_refused() -> None:
+    from baseloc_core.errors import ConfigError
+    from baseloc_core.registry import load_plugin
+
+    with pytest.raises(ConfigError, match=r"has 5 joints .* fewer than the 6 a pose task needs"):
+        load_plugin("baseloc.kinematic_models", "pinocchio", {"robot": "so101", "task": "pose"})

@@ -34,8 +34,15 @@ WRIST_NEAR_RAD = 0.03  # joint 5 of a UR arm this close to 0 or pi: solutions ma
 _MODELS: dict[tuple[str, str], PinocchioModel] = {}
 
 
+FEW_JOINTS = {"finger_edu", "so100", "so101"}
+"""Arms with fewer than 6 joints: a pose task is refused for them; they get position tasks."""
+
+
 def model(robot: str, task: str = "pose", **extra: Any) -> PinocchioModel:
-    """A set-up model, shared between tests when no extra params are given."""
+    """A set-up model, shared between tests when no extra params are given (arms with fewer
+    than 6 joints get a position task)."""
+    if robot in FEW_JOINTS:
+        task = "position"
     if extra:
         m = PinocchioModel({"robot": robot, "task": task, **extra})
         m.setup()
@@ -241,7 +248,8 @@ def test_numpy_kinematics_match_pinocchio(robot: str) -> None:
         assert np.abs(poses[k] - data.oMf[tool].homogeneous).max() <= 1e-12
         J = pin.computeFrameJacobian(full, data, qp, tool, pin.LOCAL_WORLD_ALIGNED)
         cols = [full.joints[full.getJointId(n)].idx_v for n in m.urdf().joint_names]
-        assert np.abs(jac[k] - J[:, cols]).max() <= 1e-12
+        rows = slice(None) if m.task_mode == "pose" else slice(0, 3)  # position: linear part
+        assert np.abs(jac[k] - J[rows, cols]).max() <= 1e-12
         for i, name in enumerate(m.urdf().joint_names):
             oMi = data.oMi[full.getJointId(name)].homogeneous
             assert np.abs(frames[k, i + 1] @ turns[i].T - oMi).max() <= 1e-12
@@ -336,12 +344,13 @@ def test_urdf_description_and_locked_joints() -> None:
 # --------------------------------------------------------------- contract, per robot
 
 
-REDUNDANT = {"panda", "panda_collision", "xarm7"}  # 7 joints in pose mode: a continuum
+# 7 joints in pose mode, or 5 in position mode: the solutions form a continuum
+REDUNDANT = {"panda", "panda_collision", "xarm7", "so100", "so101"}
 
 
 @pytest.mark.parametrize("robot", sorted(_pin_robots.ROBOTS))
 def test_every_robot_passes_the_contract(robot: str) -> None:
-    task = "position" if robot == "finger_edu" else "pose"
+    task = "position" if robot in FEW_JOINTS else "pose"
     m = PinocchioModel({"robot": robot, "task": task})
     for name, check in checks_for(m):
         if name == "ik_contains_fk_configuration" and robot in REDUNDANT:

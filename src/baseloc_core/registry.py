@@ -195,6 +195,8 @@ def validate_instance(group: str, name: str, target: str, obj: Plugin) -> None:
     expected = TAG_TYPES[group]
     try:
         tags = obj.tags()  # type: ignore[attr-defined]
+    except ConfigError:
+        raise  # the plugin found a problem in its input (a URDF, a frame): not a bug of it
     except Exception as err:
         raise PluginValidationError(
             group, name, target, f"tags() raised {type(err).__name__}: {err}"

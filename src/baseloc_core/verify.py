@@ -16,7 +16,7 @@ import numpy as np
 
 from baseloc_core.capability import joint_step, modulo_turn
 from baseloc_core.interfaces import CollisionBackend, KinematicModel
-from baseloc_core.types import Plan, TaskCells, TaskPath, invert_transform
+from baseloc_core.types import FloatArray, IntArray, Plan, TaskCells, TaskPath, invert_transform
 
 
 def verify_plan(
@@ -28,13 +28,15 @@ def verify_plan(
     tolerance_m: float = 1e-6,
     path: TaskPath | None = None,
     motion_jump_rad: float | None = None,
+    tolerance_rad: float = 1e-6,
 ) -> dict[str, Any]:
     """Per-stage checks of a plan, and whether they all pass.
 
     Returns
     -------
     dict
-        ``{"ok": bool, "stages": [{"index", "max_position_error_m", "collisions",
+        ``{"ok": bool, "stages": [{"index", "max_position_error_m",
+        "max_orientation_error_rad" (pose tasks; 0 otherwise), "collisions",
         "limit_violations", "max_joint_step_rad", "step_bound_rad", "ok"}]}``; with
         ``path`` and ``motion_jump_rad``, stages carrying motion samples also report
         ``"motion": {"samples", "max_position_error_m", "collisions", "limit_violations",
@@ -48,7 +50,9 @@ def verify_plan(
         world_T_arm = st.base.transform() @ robot.mount
         targets = cells.points[st.cells] @ invert_transform(world_T_arm)[:3, :3].T
         targets += invert_transform(world_T_arm)[:3, 3]
-        err = np.linalg.norm(robot.forward(q)[:, :3, 3] - targets, axis=1)
+        fk = robot.forward(q)
+        err = np.linalg.norm(fk[:, :3, 3] - targets, axis=1)
+        rot_err = _rotation_error(fk, cells.rotations, st.cells, world_T_arm, robot)
         hits = int(np.count_nonzero(collision.in_collision(q, st.base)))
         tol = 1e-9
         limited = ~np.asarray(robot.continuous_joints, dtype=bool)  # joints with stops
@@ -61,11 +65,16 @@ def verify_plan(
         bound = gain_rad_per_m * float(np.max(cells.sizes[st.cells]))
         max_step = float(steps.max()) if steps.size else 0.0
         ok = bool(
-            err.max() <= tolerance_m and hits == 0 and violations == 0 and max_step <= bound + 1e-12
+            err.max() <= tolerance_m
+            and rot_err <= tolerance_rad
+            and hits == 0
+            and violations == 0
+            and max_step <= bound + 1e-12
         )
         row: dict[str, Any] = {
             "index": st.index,
             "max_position_error_m": float(err.max()),
+            "max_orientation_error_rad": rot_err,
             "collisions": hits,
             "limit_violations": violations,
             "max_joint_step_rad": max_step,
@@ -75,7 +84,10 @@ def verify_plan(
             mq, mt = st.motion_q, st.motion_t
             inv = invert_transform(world_T_arm)
             m_targets = path.point_at(mt) @ inv[:3, :3].T + inv[:3, 3]
-            m_err = np.linalg.norm(robot.forward(mq)[:, :3, 3] - m_targets, axis=1)
+            m_fk = robot.forward(mq)
+            m_err = np.linalg.norm(m_fk[:, :3, 3] - m_targets, axis=1)
+            m_rot = path.rotation_at(mt)
+            m_rot_err = _rotation_error(m_fk, m_rot, np.arange(len(mt)), world_T_arm, robot)
             m_steps = np.abs(np.diff(mq, axis=0)).max(axis=1) if len(mq) > 1 else np.zeros(0)
             m_limits = int(
                 np.count_nonzero(
@@ -87,6 +99,7 @@ def verify_plan(
             motion = {
                 "samples": len(mt),
                 "max_position_error_m": float(m_err.max()),
+                "max_orientation_error_rad": m_rot_err,
                 "collisions": int(np.count_nonzero(collision.in_collision(mq, st.base))),
                 "limit_violations": m_limits,
                 "max_step_rad": float(m_steps.max()) if m_steps.size else 0.0,
@@ -98,6 +111,7 @@ def verify_plan(
             row["motion"] = motion
             ok = ok and bool(
                 motion["max_position_error_m"] <= tolerance_m
+                and m_rot_err <= tolerance_rad
                 and motion["collisions"] == 0
                 and m_limits == 0
                 and motion["max_step_rad"] <= m_bound + 1e-12
@@ -106,3 +120,25 @@ def verify_plan(
         row["ok"] = ok
         out.append(row)
     return {"ok": all(s["ok"] for s in out), "stages": out}
+
+
+def _rotation_error(
+    fk: FloatArray,
+    world_rotations: FloatArray | None,
+    rows: IntArray,
+    world_T_arm: FloatArray,
+    robot: KinematicModel,
+) -> float:
+    """Largest angle (radians) between the tool orientation reached and the one asked for,
+    for pose tasks; 0 for position tasks."""
+    if robot.task_mode != "pose" or world_rotations is None or len(fk) == 0:
+        return 0.0
+    target = np.einsum("ij,njk->nik", world_T_arm[:3, :3].T, world_rotations[rows])
+    rel = np.einsum("nji,njk->nik", fk[:, :3, :3], target)
+    cos = (np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0
+    skew = np.stack(
+        [rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0], rel[:, 1, 0] - rel[:, 0, 1]],
+        axis=1,
+    )
+    sin = 0.5 * np.linalg.norm(skew, axis=1)
+    return float(np.arctan2(sin, cos).max())  # accurate for small angles, unlike arccos

@@ -207,6 +207,14 @@ class PinocchioModel(KinematicModel):
         self._arm: LoadedArm = arm
         chain = arm.chain
         task_dim = 6 if p.task == "pose" else 3
+        if p.task == "pose" and chain.dof < task_dim:
+            which = f"robot '{p.robot}'" if p.robot else f"the URDF '{p.urdf}'"
+            tool = arm.description.tool_frame
+            raise ConfigError(
+                f"task: {which} has {chain.dof} joints from its base to '{tool}', "
+                f"fewer than the 6 a pose task needs (a pose fixes 3 positions and 3 "
+                f"angles); use task: position, or an arm with 6 or more joints."
+            )
         redundant = chain.dof > task_dim
         space = arm.workspace
         self._solver = BranchSolver(
