@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import pytest
 
 from baseloc_core.config import parse_scenario
 from baseloc_core.planning.assemble import drop_redundant_stages
@@ -76,3 +77,22 @@ def test_physical_gap_stays_physical() -> None:
     top = max(plan.gaps, key=lambda g: g.t_end)
     assert top.reason == NodeStatus.OUT_OF_REACH
     assert "bases probed around it does better" in top.detail
+
+
+@pytest.mark.parametrize("margin", [0.01, 0.2])
+def test_floor_region_barely_larger_than_the_base(margin: float) -> None:
+    """The only feasible bases are within a few centimetres of one spot: the search must
+    start there (candidates and bounds come from the region shrunk by the footprint), not
+    give up on a plateau of infeasible bases and call the path physically uncoverable."""
+    doc: dict[str, Any] = load_builtin("paper_1996").model_dump(mode="json")
+    doc["name"] = "narrow_floor"
+    doc["environment"]["obstacles"] = []
+    doc["output"]["dir"] = None
+    doc["task"]["polyline"] = [[45.0, 31.25, 1.2], [41.0, 31.25, 1.2]]
+    fp = doc["robot"]["footprint"]
+    x0, y0 = 43.0 - fp["length_m"] / 2 - margin, 29.46 - fp["width_m"] / 2 - margin
+    x1, y1 = 43.0 + fp["length_m"] / 2 + margin, 29.46 + fp["width_m"] / 2 + margin
+    doc["environment"]["floor_region"] = {"polygon": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]}
+    run = Run.build(parse_scenario(doc, "<narrow floor>", ROOT))
+    plan = run.plan()
+    assert plan.complete and len(plan.stages) == 1

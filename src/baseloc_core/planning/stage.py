@@ -212,8 +212,9 @@ class StageSolver:
         pts = self.cells.points[a : s + 1]
         lo = pts[:, :2].min(axis=0) - self.reach_h
         hi = pts[:, :2].max(axis=0) + self.reach_h
-        if self.floor_bounds is not None:
-            x0, x1, y0, y1 = self.floor_bounds
+        box = self._floor_box()
+        if box is not None:
+            x0, x1, y0, y1 = box
             lo = np.maximum(lo, [x0, y0])
             hi = np.minimum(hi, [x1, y1])
             hi = np.maximum(hi, lo)
@@ -221,6 +222,25 @@ class StageSolver:
         if self.settings.optimize_yaw:
             rows.append([-math.pi, math.pi])
         return np.array(rows, dtype=float)
+
+    def _floor_box(self) -> tuple[float, float, float, float] | None:
+        """The floor region's bounding box shrunk by the base footprint's half-extents (at
+        the fixed heading; by half its smaller side when the heading is searched): no base
+        whose footprint stands in the region has its centre outside it."""
+        if self.floor_bounds is None:
+            return None
+        x0, x1, y0, y1 = self.floor_bounds
+        fp = self.evaluator.footprint
+        if fp is None:
+            mx = my = 0.0
+        elif self.settings.optimize_yaw:
+            mx = my = 0.5 * min(fp.length_m, fp.width_m)
+        else:
+            c, s = abs(math.cos(self.settings.yaw)), abs(math.sin(self.settings.yaw))
+            mx = 0.5 * (c * fp.length_m + s * fp.width_m)
+            my = 0.5 * (s * fp.length_m + c * fp.width_m)
+        cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+        return (min(x0 + mx, cx), max(x1 - mx, cx), min(y0 + my, cy), max(y1 - my, cy))
 
     # ------------------------------------------------------------------ screening
     def candidates(self, a: int, s: int) -> list[BasePose]:
@@ -235,6 +255,7 @@ class StageSolver:
         fractions = np.linspace(0.25, 0.85, n_across)
         eps = 1e-3 * max(t1 - t0, 1e-3)
         out: list[BasePose] = []
+        box = self._floor_box()
         yaws = (
             [self.settings.yaw]
             if not self.settings.optimize_yaw
@@ -249,6 +270,8 @@ class StageSolver:
             for f in fractions:
                 for side in (1.0, -1.0):
                     xy = p[1, :2] + side * f * self.reach_h * normal
+                    if box is not None:  # a candidate off the floor is pulled onto it
+                        xy = np.clip(xy, [box[0], box[2]], [box[1], box[3]])
                     out.extend(BasePose(float(xy[0]), float(xy[1]), y) for y in yaws)
         return out
 
