@@ -103,6 +103,18 @@ def test_toml(tmp_path: Path) -> None:
             r"environment.obstacles\[1\].center\[1\]: nan is not a finite number",
         ),
         (
+            lambda d: d["environment"].update(
+                floor_region={"polygon": [[0, 0], [4, 0], [1, 3], [3, -1]]}
+            ),
+            r"environment.floor_region: edges 0-1 and 2-3 of the polygon cross",
+        ),
+        (
+            lambda d: d["environment"].update(
+                floor_region={"polygon": [[17, 18], [53, 39], [53, 18], [17, 39]]}
+            ),
+            r"environment.floor_region: the polygon encloses no area",
+        ),
+        (
             lambda d: d["planner"].update(first_states_m=[]),
             r"planner.first_states_m: List should have at least 1 item",
         ),

@@ -138,12 +138,55 @@ Obstacle = Annotated[
 ]
 
 
+def _segments_cross(a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray) -> bool:
+    """Whether segments ab and cd share a point (touching counts)."""
+
+    def orient(p: FloatArray, q: FloatArray, r: FloatArray) -> float:
+        return float((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
+
+    def on(p: FloatArray, q: FloatArray, r: FloatArray) -> bool:  # r on segment pq
+        lo, hi = np.minimum(p, q), np.maximum(p, q)
+        return bool(np.all(lo <= r) and np.all(r <= hi))
+
+    d1, d2 = orient(c, d, a), orient(c, d, b)
+    d3, d4 = orient(a, b, c), orient(a, b, d)
+    if ((d1 > 0) != (d2 > 0)) and ((d3 > 0) != (d4 > 0)) and d1 and d2 and d3 and d4:
+        return True
+    return (
+        (d1 == 0 and on(c, d, a))
+        or (d2 == 0 and on(c, d, b))
+        or (d3 == 0 and on(a, b, c))
+        or (d4 == 0 and on(a, b, d))
+    )
+
+
 class FloorRegion(_Model):
     """Where the mobile base may stand: a simple polygon on the floor."""
 
     polygon: list[Vec2] = Field(
-        min_length=3, description="Vertices (x, y) of the polygon, metres, world frame."
+        min_length=3,
+        description="Vertices (x, y) of the polygon, metres, world frame, in order around "
+        "it; its edges may not cross and it must enclose an area.",
     )
+
+    @model_validator(mode="after")
+    def _simple(self) -> FloorRegion:
+        pts = np.asarray(self.polygon, dtype=float)
+        x, y = pts[:, 0], pts[:, 1]
+        area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+        if area <= 1e-12:
+            raise ValueError("the polygon encloses no area; give its vertices in order around it")
+        n = len(pts)
+        for i in range(n):
+            for j in range(i + 2, n):
+                if i == 0 and j == n - 1:
+                    continue  # neighbours through the closing edge
+                if _segments_cross(pts[i], pts[(i + 1) % n], pts[j], pts[(j + 1) % n]):
+                    raise ValueError(
+                        f"edges {i}-{(i + 1) % n} and {j}-{(j + 1) % n} of the polygon cross; "
+                        f"give the vertices in order around the region (a simple polygon)"
+                    )
+        return self
 
     def contains(self, x: float, y: float) -> bool:
         """Whether the point (x, y), metres, lies inside the polygon (even-odd rule)."""
