@@ -268,6 +268,11 @@ def plot_joints(plan: Plan, t_ref: FloatArray, title: str, out: Path) -> None:
             else:
                 axes[j, 0].plot(t, s.joint_path[:, j], color=c, lw=1.4)
     for j in range(dof):
+        axes[j, 0].ticklabel_format(axis="y", useOffset=False)  # a still joint stays readable
+        lo, hi = axes[j, 0].get_ylim()
+        if hi - lo < 0.1:  # near-constant joint: show at least 0.1 rad around it
+            mid = 0.5 * (lo + hi)
+            axes[j, 0].set_ylim(mid - 0.05, mid + 0.05)
         axes[j, 0].set_ylabel(f"q{j + 1} (rad)", fontsize=8)
         axes[j, 0].grid(True, lw=0.3)
     axes[-1, 0].set_xlabel("arc length t (m)")
