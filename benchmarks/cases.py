@@ -338,18 +338,25 @@ def pinocchio_loop_map(
     q = np.full((n, k, dof), np.nan)
     free = np.zeros((n, k), dtype=bool)
     sign = np.zeros((n, k), dtype=np.int8)
+    # the fast path's rule, cell by cell: continue the seeds; multi-start only where no seed
+    # was given, or where a path neighbour holds more solutions than the cell itself
+    reachable = [float(np.linalg.norm(pts[i])) <= ev.reach for i in range(n)]
+    per_cell: list[list[np.ndarray]] = [[] for _ in range(n)]
     for i in range(n):
-        if float(np.linalg.norm(pts[i])) > ev.reach:
-            continue
-        found: list[np.ndarray] = []
-        if seeds is not None:
+        if reachable[i] and seeds is not None:
             for seed in seeds[i]:
                 if not np.isnan(seed).any():
-                    add(found, solve(seed, i, branches._NEARBY))
-        if len(found) < k:
+                    add(per_cell[i], solve(seed, i, branches._NEARBY))
+    counts = [len(f) for f in per_cell]
+    for i in range(n):
+        if not reachable[i]:
+            continue
+        neighbours = max(counts[max(i - 1, 0) : i + 2])
+        if seeds is None or len(per_cell[i]) < min(neighbours, k):
             for start in solver.starts:
-                add(found, solve(start, i, branches._STARTS))
-        for j, sol in enumerate(found):
+                add(per_cell[i], solve(start, i, branches._STARTS))
+    for i in range(n):
+        for j, sol in enumerate(per_cell[i]):
             q[i, j] = sol
             qw = CoalBackend._configurations(world, sol[None], base)[:, 0]
             hit = pin.computeCollisions(world.model, world_data, geometry, geometry_data, qw, True)

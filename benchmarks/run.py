@@ -138,6 +138,7 @@ def bench_evaluation(
         "fast_ms": 1e3 * fast_s,
         "fast_wall_ms": 1e3 * statistics.median(wall),
         "reference_ms": 1e3 * ref_s,
+        "reference_bases": ref_repeat,
         "ratio": ref_s / fast_s,
         "peak_memory_mb": peak,
         "same_base": {
@@ -341,7 +342,11 @@ def markdown(results: dict[str, Any]) -> str:
         "threaded, so time on one core), medians over the bases; each base of the walk is "
         "new, so the evaluator's cache cannot answer and the UR5's seeds are the solutions "
         "at the base before, as in a search. The reference and the Pinocchio loop run at "
-        "bases of the same walk. Solutions are medians over the walk. Peak memory: what "
+        f"{results['evaluation'].get('ur5', {}).get('reference_bases', 3)} bases of the same "
+        "walk (medians; they take seconds each). The Pinocchio loop follows the fast path's "
+        "rule cell by cell (continue the seeds; multi-start only where no seed was given or "
+        "a path neighbour holds more solutions), so the ratio measures batching, not a "
+        "different search. Solutions are medians over the walk. Peak memory: what "
         "tracemalloc sees allocated during one evaluation at a new base.",
     ]
     runs = results.get("example_runs", [])
@@ -449,7 +454,11 @@ def main() -> int:
     if hasattr(cases, "ur5_case"):
         print("evaluation: pinocchio UR5 + coal", file=sys.stderr)
         results["evaluation"]["ur5"] = bench_evaluation(
-            "ur5_case", walk=5 if quick else 31, repeat=3 if quick else 11, ref_repeat=1
+            "ur5_case",
+            walk=5 if quick else 31,
+            repeat=3 if quick else 11,
+            ref_repeat=1 if quick else 3,
+            loop_repeat=1 if quick else 3,
         )
     print("baseloc run: paper scenario", file=sys.stderr)
     results["paper_run"] = bench_plan_run(None, 2 if quick else 5)
