@@ -96,3 +96,28 @@ def test_floor_region_barely_larger_than_the_base(margin: float) -> None:
     run = Run.build(parse_scenario(doc, "<narrow floor>", ROOT))
     plan = run.plan()
     assert plan.complete and len(plan.stages) == 1
+
+
+def test_a_search_miss_never_claims_a_physically_blocked_crossing() -> None:
+    """Two thin plates across the path, between the cell points of 0.8 m cells: the tool
+    cannot pass them, so no gap labelled search_missed may contain a crossing (the probe's
+    best base is motion-checked, and only what it verifiably covers is a search miss)."""
+    from baseloc_core.config import load_scenario
+
+    sc = load_scenario(ROOT / "examples" / "paper_1996_free.yaml")
+    doc: dict[str, Any] = sc.model_dump(mode="json")
+    doc["output"]["dir"] = None
+    doc["encoder"]["params"]["cell_size_m"] = 0.8
+    doc["environment"]["obstacles"] = [
+        {"kind": "box", "name": f"plate {x}", "center": [x, 31.25, 1.5], "size": [0.05, 3, 3]}
+        for x in (40.0, 39.2)
+    ]
+    run = Run.build(parse_scenario(doc, "<plates>", ROOT))
+    plan = run.plan()
+    crossings = [45.0 - 40.0, 45.0 - 39.2]  # arc lengths where the path meets the plates
+    assert not plan.complete
+    for g in plan.gaps:
+        if g.reason == NodeStatus.SEARCH_MISSED:
+            assert not any(g.t_start < t < g.t_end for t in crossings), g
+    for t in crossings:  # and each crossing is in a gap: nothing covers it
+        assert any(g.t_start <= t <= g.t_end for g in plan.gaps), t

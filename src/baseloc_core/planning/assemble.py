@@ -6,8 +6,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from baseloc_core.capability import unwrap_path
 from baseloc_core.planning.stage import StageOutcome, StageSolver
-from baseloc_core.types import BasePose, Gap, NodeStatus, Plan, Stage
+from baseloc_core.types import BasePose, CapabilityMap, Gap, NodeStatus, Plan, Stage
 
 _REASON_TEXT = {
     NodeStatus.OUT_OF_REACH: "no IK solution within the joint limits",
@@ -128,10 +129,13 @@ def probe_gaps(solver: StageSolver, plan: Plan) -> Plan:
     """Tell physical gaps from search misses.
 
     A gap's reason is first read from the nearest stage base. Here every gap that holds
-    cell points is probed from the screening pattern of candidate bases around it: if one
-    of them follows at least half of the gap's cells on one continuous collision-free
-    branch, the stretch is coverable and the gap becomes ``SEARCH_MISSED`` (naming that
-    base); otherwise the detail says that none of the probed bases does better.
+    cell points is probed from the screening pattern of candidate bases around it. The
+    base whose continuous collision-free branch follows the most of the gap's cells is
+    tried as a stage: with the motion check on, its branch is re-tracked densely between
+    the cells too. The stretch of the gap it verifiably covers becomes ``SEARCH_MISSED``
+    (naming that base) when it holds at least half of the gap's cells; the rest of the gap
+    keeps its physical reason. Otherwise the detail says that none of the probed bases
+    does better.
     """
     if not plan.gaps:
         return plan
@@ -139,35 +143,45 @@ def probe_gaps(solver: StageSolver, plan: Plan) -> Plan:
     out: list[Gap] = []
     n_probes = 0
     for g in plan.gaps:
-        inside = np.nonzero((cells.t_ref >= g.t_start - 1e-12) & (cells.t_ref <= g.t_end + 1e-12))[
-            0
-        ]
+        in_gap = (cells.t_ref >= g.t_start - 1e-12) & (cells.t_ref <= g.t_end + 1e-12)
+        inside = np.nonzero(in_gap)[0]
         if inside.size == 0:
             out.append(g)
             continue
         a, s = int(inside[0]), int(inside[-1])
-        best: tuple[int, BasePose] | None = None
+        best: tuple[int, BasePose, CapabilityMap, int, int] | None = None
         probes = solver.candidates(a, s)
         for base in probes:
             n_probes += 1
             cmap = solver.evaluator.evaluate(base, a, s + 1)
             starts = np.arange(cmap.n_cells)[:, None]
             runs = np.where(cmap.run_end >= 0, cmap.run_end - starts + 1, 0)
-            longest = int(runs.max()) if runs.size else 0  # cells on one continuous branch
+            if not runs.size:
+                continue
+            i, j = np.unravel_index(int(np.argmax(runs)), runs.shape)
+            longest = int(runs[i, j])  # cells on one continuous branch
             if best is None or longest > best[0]:
-                best = (longest, base)
-        if best is not None and 2 * best[0] >= inside.size:
+                best = (longest, base, cmap, int(i), int(j))
+        coverable = best is not None and best[0] > 0 and 2 * best[0] >= inside.size
+        covered = _verified_cover(solver, best) if best is not None and coverable else None
+        if best is not None and covered is not None:
+            lo, hi = max(covered[0], g.t_start), min(covered[1], g.t_end)
             b = best[1]
-            out.append(
-                replace(
-                    g,
-                    reason=NodeStatus.SEARCH_MISSED,
-                    detail=f"From the base at ({b.x:.2f}, {b.y:.2f}) m the arm follows "
-                    f"{best[0]} of its {inside.size} cells on one continuous collision-free "
-                    f"branch, but no stage of the plan covers them (a miss of the search: "
-                    f"{_SEARCH_HINT}). {g.detail}",
-                )
+            missed = replace(
+                g,
+                t_start=lo,
+                t_end=hi,
+                reason=NodeStatus.SEARCH_MISSED,
+                detail=f"From the base at ({b.x:.2f}, {b.y:.2f}) m the arm follows "
+                f"{best[0]} of its {inside.size} cells on one continuous collision-free "
+                f"branch, but no stage of the plan covers them (a miss of the search: "
+                f"{_SEARCH_HINT}). {g.detail}",
             )
+            if lo > g.t_start + 1e-9:
+                out.append(replace(g, t_end=lo))
+            out.append(missed)
+            if hi < g.t_end - 1e-9:
+                out.append(replace(g, t_start=hi))
         else:
             out.append(
                 replace(
@@ -180,6 +194,35 @@ def probe_gaps(solver: StageSolver, plan: Plan) -> Plan:
     result.statistics = dict(plan.statistics)
     result.statistics["gap_probe_evaluations"] = n_probes
     return result
+
+
+def _verified_cover(
+    solver: StageSolver, best: tuple[int, BasePose, CapabilityMap, int, int]
+) -> tuple[float, float] | None:
+    """The arc-length stretch the probe's best branch covers: its cells' stretch, cut by
+    the motion check when the solver has one; ``None`` when nothing of it passes."""
+    longest, base, cmap, i, j = best
+    cells = solver.cells
+    off = cmap.cells_start
+    first, last = off + i, off + i + longest - 1
+    if solver.motion is None:
+        return float(cells.t_lo[first]), float(cells.t_hi[last])
+    nodes = cmap.follow(i, j, i + longest - 1)
+    rel = np.arange(i, i + longest)
+    q = unwrap_path(cmap.q[rel, nodes], solver.evaluator.wraps)
+    span = np.arange(first, last + 1)
+    trial = Stage(
+        index=0,
+        base=base,
+        t_start=float(cells.t_lo[first]),
+        t_end=float(cells.t_hi[last]),
+        cells=span,
+        branch=nodes,
+        joint_path=q,
+        volume=float(cells.volumes[span].sum()),
+    )
+    m = solver.motion.track(trial)
+    return (m.t_start, m.t_end) if m.t_end > m.t_start else None
 
 
 def drop_redundant_stages(plan: Plan) -> Plan:
