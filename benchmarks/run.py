@@ -201,17 +201,31 @@ def bench_plan_run(scenario: str | None, repeat: int) -> dict[str, Any]:
 
 
 def paper_reference_plan() -> dict[str, Any]:
-    """The paper scenario planned in this process twice: with its fast evaluator and with
-    the plain ``ReferenceCapabilityEvaluator`` computing every capability map (behind the
+    """``reference_plan`` of the paper scenario."""
+    from baseloc_core.scenario import load_builtin
+
+    return reference_plan(load_builtin())
+
+
+def corridor_reference_plan(length: float) -> dict[str, Any]:
+    """``reference_plan`` of the scaling corridor of ``length`` metres."""
+    from baseloc_core.config import parse_scenario
+    from benchmarks.cases import corridor_scenario
+
+    return reference_plan(parse_scenario(corridor_scenario(length), f"<corridor {length}>", ROOT))
+
+
+def reference_plan(scenario: Any) -> dict[str, Any]:
+    """A scenario planned in this process twice: with its fast evaluator and with the
+    plain ``ReferenceCapabilityEvaluator`` computing every capability map (behind the
     same map cache, so both compute the same maps and the ratio is that of the
     evaluators). CPU times of ``Run.plan`` without the motion check (which uses no
     capability map), and whether both plans are the same."""
     from baseloc_core.capability import ReferenceCapabilityEvaluator
-    from baseloc_core.scenario import Run, load_builtin
+    from baseloc_core.scenario import Run
 
     out: dict[str, Any] = {}
     plans = {}
-    scenario = load_builtin()
     no_motion = scenario.capability.model_copy(update={"motion_check": False})
     scenario = scenario.model_copy(update={"capability": no_motion})
     for kind in ("fast", "reference"):
@@ -379,6 +393,16 @@ def markdown(results: dict[str, Any]) -> str:
             f"**{ref['ratio']:.0f}x** (CPU time of `Run.plan` in one process, motion check "
             f"off; the DP and searches around the maps count in both).",
         ]
+    cref = results.get("scaling_reference")
+    if cref:
+        lines += [
+            "",
+            f"The {cref['length_m']:g} m scaling corridor planned the same way with the "
+            f"reference evaluator (same maps: {cref['reference_maps']}, same plan: "
+            f"{'yes' if cref['same_plan'] else 'no'}): **{cref['reference_cpu_s']:.1f} s** "
+            f"against {cref['fast_cpu_s']:.2f} s, **{cref['ratio']:.0f}x** (measured on the "
+            f"shortest corridor only: the reference takes tens of seconds per 25 m).",
+        ]
     run = results["paper_run"]
     lines += [
         "",
@@ -469,6 +493,8 @@ def main() -> int:
     if not quick:
         print("paper scenario planned with the reference evaluator", file=sys.stderr)
         results["paper_reference"] = paper_reference_plan()
+        print("25 m corridor planned with the reference evaluator", file=sys.stderr)
+        results["scaling_reference"] = {"length_m": 25.0, **corridor_reference_plan(25.0)}
     lengths = [25.0, 50.0] if quick else [25.0, 50.0, 100.0, 200.0]
     print(f"scaling over {lengths} m", file=sys.stderr)
     results["scaling_repeats"] = 1 if quick else 5
