@@ -23,6 +23,7 @@ import numpy as np
 from baseloc_core.capability import TWO_PI, joint_step, modulo_turn
 from baseloc_core.interfaces import CollisionBackend, KinematicModel
 from baseloc_core.types import (
+    BasePose,
     FloatArray,
     Gap,
     IKTargets,
@@ -249,6 +250,24 @@ class MotionChecker:
         return StageMotion(
             t_run, q_run, float(t_run[0]), float(t_run[-1]), fail_start, fail_end, shift
         )
+
+    def track_chain(
+        self, base: BasePose, first: int, last: int, nodes: IntArray, q: FloatArray
+    ) -> StageMotion:
+        """``track`` of a chain that is not yet a stage: cells ``first..last`` (absolute),
+        their IK solution indices ``nodes`` and unwrapped joint path ``q``, at ``base``."""
+        span = np.arange(first, last + 1)
+        trial = Stage(
+            index=0,
+            base=base,
+            t_start=float(self.cells.t_lo[first]),
+            t_end=float(self.cells.t_hi[last]),
+            cells=span,
+            branch=nodes,
+            joint_path=q,
+            volume=float(self.cells.volumes[span].sum()),
+        )
+        return self.track(trial)
 
     def _steps(self, q: FloatArray) -> FloatArray:
         if len(q) < 2:

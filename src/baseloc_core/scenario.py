@@ -17,7 +17,14 @@ from pathlib import Path
 from typing import Any
 
 from baseloc_core.capability import CapabilityEvaluator, ContinuityRule
-from baseloc_core.config import Scenario, load_task_path, parse_scenario, read_yaml
+from baseloc_core.config import (
+    PLUGIN_SECTIONS,
+    Scenario,
+    load_task_path,
+    parse_scenario,
+    read_yaml,
+    section,
+)
 from baseloc_core.errors import BaselocError, ConfigError
 from baseloc_core.interfaces import (
     CollisionBackend,
@@ -66,6 +73,14 @@ def _in_section(scenario: Scenario, where: str) -> Iterator[None]:
         raise
 
 
+def _load_section(scenario: Scenario, dotted: str) -> Any:
+    """The ready plugin that the scenario's plugin section ``dotted`` names; errors carry
+    the file and ``<dotted>.params``."""
+    sec = section(scenario, dotted)
+    with _in_section(scenario, f"{dotted}.params"):
+        return load_plugin(PLUGIN_SECTIONS[dotted], sec.plugin, sec.params)
+
+
 @dataclass
 class Run:
     """Everything a plan needs, built once from a scenario."""
@@ -90,28 +105,12 @@ class Run:
         :class:`PluginError` whose message starts with the scenario's file and the section
         it comes from.
         """
-        with _in_section(scenario, "robot.params"):
-            robot: KinematicModel = load_plugin(
-                "baseloc.kinematic_models", scenario.robot.plugin, scenario.robot.params
-            )
-        with _in_section(scenario, "collision.params"):
-            collision: CollisionBackend = load_plugin(
-                "baseloc.collision_backends", scenario.collision.plugin, scenario.collision.params
-            )
-        with _in_section(scenario, "encoder.params"):
-            encoder: SpaceEncoder = load_plugin(
-                "baseloc.space_encoders", scenario.encoder.plugin, scenario.encoder.params
-            )
-        with _in_section(scenario, "optimizer.params"):
-            optimizer: StageOptimizer = load_plugin(
-                "baseloc.stage_optimizers", scenario.optimizer.plugin, scenario.optimizer.params
-            )
-        with _in_section(scenario, "planner.executor.params"):
-            executor: ExecutorFactory = load_plugin(
-                "baseloc.executors",
-                scenario.planner.executor.plugin,
-                scenario.planner.executor.params,
-            )
+        plugins = {dotted: _load_section(scenario, dotted) for dotted in PLUGIN_SECTIONS}
+        robot: KinematicModel = plugins["robot"]
+        collision: CollisionBackend = plugins["collision"]
+        encoder: SpaceEncoder = plugins["encoder"]
+        optimizer: StageOptimizer = plugins["optimizer"]
+        executor: ExecutorFactory = plugins["planner.executor"]
         with _in_section(scenario, "environment"):
             collision.prepare(robot, scenario.robot.footprint, scenario.environment)
         with _in_section(scenario, "task"):

@@ -44,23 +44,24 @@ def verify_plan(
     """
     lower, upper = robot.joint_limits
     wraps = modulo_turn(robot)
+    limited = ~np.asarray(robot.continuous_joints, dtype=bool)  # joints with stops
+
+    def outside(q: FloatArray) -> int:
+        """Joint values of ``q`` beyond the limits of joints with stops (1e-9 rad slack)."""
+        ql = q[:, limited]
+        return int(np.count_nonzero((ql < lower[limited] - 1e-9) | (ql > upper[limited] + 1e-9)))
+
     out = []
     for st in plan.stages:
         q = st.joint_path
         world_T_arm = st.base.transform() @ robot.mount
-        targets = cells.points[st.cells] @ invert_transform(world_T_arm)[:3, :3].T
-        targets += invert_transform(world_T_arm)[:3, 3]
+        inv = invert_transform(world_T_arm)
+        targets = cells.points[st.cells] @ inv[:3, :3].T + inv[:3, 3]
         fk = robot.forward(q)
         err = np.linalg.norm(fk[:, :3, 3] - targets, axis=1)
         rot_err = _rotation_error(fk, cells.rotations, st.cells, world_T_arm, robot)
         hits = int(np.count_nonzero(collision.in_collision(q, st.base)))
-        tol = 1e-9
-        limited = ~np.asarray(robot.continuous_joints, dtype=bool)  # joints with stops
-        violations = int(
-            np.count_nonzero(
-                (q[:, limited] < lower[limited] - tol) | (q[:, limited] > upper[limited] + tol)
-            )
-        )
+        violations = outside(q)
         steps = joint_step(q[:-1], q[1:], wraps) if len(q) > 1 else np.zeros(0)
         bound = gain_rad_per_m * float(np.max(cells.sizes[st.cells]))
         max_step = float(steps.max()) if steps.size else 0.0
@@ -82,19 +83,13 @@ def verify_plan(
         }
         if st.motion_t is not None and st.motion_q is not None and path is not None:
             mq, mt = st.motion_q, st.motion_t
-            inv = invert_transform(world_T_arm)
             m_targets = path.point_at(mt) @ inv[:3, :3].T + inv[:3, 3]
             m_fk = robot.forward(mq)
             m_err = np.linalg.norm(m_fk[:, :3, 3] - m_targets, axis=1)
             m_rot = path.rotation_at(mt)
             m_rot_err = _rotation_error(m_fk, m_rot, np.arange(len(mt)), world_T_arm, robot)
             m_steps = np.abs(np.diff(mq, axis=0)).max(axis=1) if len(mq) > 1 else np.zeros(0)
-            m_limits = int(
-                np.count_nonzero(
-                    (mq[:, limited] < lower[limited] - tol)
-                    | (mq[:, limited] > upper[limited] + tol)
-                )
-            )
+            m_limits = outside(mq)
             m_bound = float(motion_jump_rad) if motion_jump_rad is not None else np.inf
             motion = {
                 "samples": len(mt),

@@ -6,7 +6,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from baseloc_core.capability import unwrap_path
 from baseloc_core.planning.stage import StageOutcome, StageSolver
 from baseloc_core.types import BasePose, CapabilityMap, Gap, NodeStatus, Plan, Stage
 
@@ -207,21 +206,8 @@ def _verified_cover(
     first, last = off + i, off + i + longest - 1
     if solver.motion is None:
         return float(cells.t_lo[first]), float(cells.t_hi[last])
-    nodes = cmap.follow(i, j, i + longest - 1)
-    rel = np.arange(i, i + longest)
-    q = unwrap_path(cmap.q[rel, nodes], solver.evaluator.wraps)
-    span = np.arange(first, last + 1)
-    trial = Stage(
-        index=0,
-        base=base,
-        t_start=float(cells.t_lo[first]),
-        t_end=float(cells.t_hi[last]),
-        cells=span,
-        branch=nodes,
-        joint_path=q,
-        volume=float(cells.volumes[span].sum()),
-    )
-    m = solver.motion.track(trial)
+    nodes, q = solver.chain(cmap, first, j, last)
+    m = solver.motion.track_chain(base, first, last, nodes, q)
     return (m.t_start, m.t_end) if m.t_end > m.t_start else None
 
 

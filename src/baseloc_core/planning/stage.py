@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from baseloc_core.capability import CapabilityEvaluator, SegmentValue, unwrap_path
 from baseloc_core.interfaces import StageOptimizer
 from baseloc_core.motion import MotionChecker
-from baseloc_core.types import BasePose, CapabilityMap, FloatArray, IntArray, Stage, TaskPath
+from baseloc_core.types import BasePose, CapabilityMap, FloatArray, IntArray, TaskPath
 
 
 @dataclass(frozen=True)
@@ -353,15 +353,23 @@ class StageSolver:
         nodes = np.zeros(0, dtype=np.int64)
         q = np.zeros((0, self.evaluator.dof))
         if value.first_cell >= 0:
-            off = cmap.cells_start
-            nodes = cmap.follow(value.first_cell - off, value.node, value.last_cell - off)
-            rel = np.arange(value.first_cell, value.last_cell + 1) - off
-            q = unwrap_path(cmap.q[rel, nodes], self.evaluator.wraps)
+            nodes, q = self.chain(cmap, value.first_cell, value.node, value.last_cell)
             if self.motion is not None:
                 value, nodes, q = self._motion_checked(job, p, base, value, nodes, q)
         return StageOutcome(
             base, p, value, res.n_evals, res.status.value, nodes, q, cmap.cell_status.copy()
         )
+
+    def chain(
+        self, cmap: CapabilityMap, first: int, node: int, last: int
+    ) -> tuple[IntArray, FloatArray]:
+        """The branch of ``cmap`` from node ``node`` of cell ``first`` to cell ``last``
+        (absolute cell indices): its IK solution index per cell and its unwrapped joint
+        path ``(c, dof)``, radians."""
+        off = cmap.cells_start
+        nodes = cmap.follow(first - off, node, last - off)
+        q = unwrap_path(cmap.q[np.arange(first, last + 1) - off, nodes], self.evaluator.wraps)
+        return nodes, q
 
     def _motion_checked(
         self,
@@ -378,18 +386,11 @@ class StageSolver:
         assert self.motion is not None
         cells = self.cells
         span = np.arange(value.first_cell, value.last_cell + 1)
-        stage = Stage(
-            index=0,
-            base=base,
-            t_start=float(cells.t_lo[value.first_cell]),
-            t_end=float(cells.t_hi[value.last_cell]),
-            cells=span,
-            branch=nodes,
-            joint_path=q,
-            volume=float(cells.volumes[span].sum()),
-        )
-        m = self.motion.track(stage)
-        if m.t_start <= stage.t_start + 1e-12 and m.t_end >= stage.t_end - 1e-12:
+        m = self.motion.track_chain(base, value.first_cell, value.last_cell, nodes, q)
+        if (
+            m.t_start <= cells.t_lo[value.first_cell] + 1e-12
+            and m.t_end >= cells.t_hi[value.last_cell] - 1e-12
+        ):
             return value, nodes, q
         t_ref = cells.t_ref[span]
         keep = (t_ref >= m.t_start - 1e-12) & (t_ref <= m.t_end + 1e-12)
